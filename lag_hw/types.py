@@ -1,0 +1,167 @@
+"""Typed samples exchanged at every boundary of lag-hw.
+
+All samples are frozen dataclasses holding read-only numpy arrays, validated on
+construction (shape, dtype, finiteness). Units are SI; timestamps ``t`` are seconds
+on the clock of the device that produced the sample (monotonic wall clock on
+hardware, simulation time in MuJoCo and in virtual-time runs).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from lag_hw.geometry import is_rotation, make_transform, matrix_to_quat
+
+
+def _frozen(x: ArrayLike, shape: tuple[int | None, ...], name: str, dtype: type = np.float64) -> NDArray:
+    a = np.array(x, dtype=dtype, copy=True)
+    if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
+        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
+        raise ValueError(f"{name} must have shape {want}, got {a.shape}")
+    if np.issubdtype(a.dtype, np.floating) and dtype is not np.float32 and not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} contains NaN or Inf")
+    a.setflags(write=False)
+    return a
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A rigid pose ``T_ref_frame``: position (3,) in m and rotation (3, 3), both in frame ``ref``."""
+
+    position: NDArray[np.float64]
+    rotation: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "position", _frozen(self.position, (3,), "position"))
+        R = _frozen(self.rotation, (3, 3), "rotation")
+        if not is_rotation(R, atol=1e-5):
+            raise ValueError("rotation is not orthonormal with det +1")
+        object.__setattr__(self, "rotation", R)
+
+    @classmethod
+    def from_matrix(cls, T: ArrayLike) -> "Pose":
+        """From a (4, 4) homogeneous transform."""
+        T = np.asarray(T, dtype=np.float64)
+        if T.shape != (4, 4):
+            raise ValueError(f"pose matrix must have shape (4, 4), got {T.shape}")
+        return cls(T[:3, 3], T[:3, :3])
+
+    @classmethod
+    def identity(cls) -> "Pose":
+        return cls(np.zeros(3), np.eye(3))
+
+    def matrix(self) -> NDArray[np.float64]:
+        """(4, 4) homogeneous transform."""
+        return make_transform(self.rotation, self.position)
+
+    def quat_wxyz(self) -> NDArray[np.float64]:
+        """Orientation as a unit quaternion (4,) wxyz."""
+        return matrix_to_quat(self.rotation)
+
+
+@dataclass(frozen=True)
+class JointState:
+    """Joint state of an n-DoF arm: q (n,) rad, dq (n,) rad/s, tau (n,) N m (measured or last applied)."""
+
+    q: NDArray[np.float64]
+    dq: NDArray[np.float64]
+    tau: NDArray[np.float64]
+
+    def __post_init__(self) -> None:
+        q = _frozen(self.q, (None,), "q")
+        n = q.shape[0]
+        object.__setattr__(self, "q", q)
+        object.__setattr__(self, "dq", _frozen(self.dq, (n,), "dq"))
+        object.__setattr__(self, "tau", _frozen(self.tau, (n,), "tau"))
+
+    @property
+    def dof(self) -> int:
+        return int(self.q.shape[0])
+
+
+@dataclass(frozen=True)
+class ArmState:
+    """Arm state at time ``t`` (s): joints, TCP pose ``T_base_tcp`` and gripper opening (m, or None)."""
+
+    t: float
+    joints: JointState
+    tcp: Pose
+    gripper: float | None = None
+
+
+@dataclass(frozen=True)
+class WrenchSample:
+    """A six-axis force/torque reading at time ``t`` (s).
+
+    force (3,) in N and torque (3,) in N m, expressed in frame ``frame`` with the
+    torque taken about that frame's origin. ``valid`` is False when the device
+    flagged the sample (``status`` carries the raw status word, ``flags`` the named
+    fault bits); consumers must not act on an invalid sample, and drivers raise
+    :class:`~lag_hw.errors.SensorFaultError` rather than return one from ``read``.
+    """
+
+    t: float
+    force: NDArray[np.float64]
+    torque: NDArray[np.float64]
+    frame: str
+    valid: bool = True
+    status: int = 0
+    flags: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "force", _frozen(self.force, (3,), "force"))
+        object.__setattr__(self, "torque", _frozen(self.torque, (3,), "torque"))
+
+    @property
+    def wrench(self) -> NDArray[np.float64]:
+        """(6,) [force; torque]."""
+        return np.concatenate([self.force, self.torque])
+
+
+@dataclass(frozen=True)
+class CameraIntrinsics:
+    """Pinhole intrinsics in pixels for an image of ``width`` x ``height``."""
+
+    fx: float
+    fy: float
+    cx: float
+    cy: float
+    width: int
+    height: int
+
+    def __post_init__(self) -> None:
+        if not (self.fx > 0 and self.fy > 0):
+            raise ValueError("focal lengths must be positive")
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError("image size must be positive")
+
+    def matrix(self) -> NDArray[np.float64]:
+        """(3, 3) camera matrix K."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+
+@dataclass(frozen=True)
+class RGBDFrame:
+    """An RGB-D frame at time ``t`` (s).
+
+    rgb: (H, W, 3) uint8. depth: (H, W) float32 metres along the optical axis
+    (0 where there is no return). ``T_base_camera`` (4, 4) is the camera pose in
+    the robot base frame, optical convention: x right, y down, z forward.
+    """
+
+    t: float
+    rgb: NDArray[np.uint8]
+    depth: NDArray[np.float32]
+    intrinsics: CameraIntrinsics
+    T_base_camera: NDArray[np.float64]
+    camera: str = "camera"
+    frame_index: int = field(default=0)
+
+    def __post_init__(self) -> None:
+        h, w = self.intrinsics.height, self.intrinsics.width
+        object.__setattr__(self, "rgb", _frozen(self.rgb, (h, w, 3), "rgb", np.uint8))
+        object.__setattr__(self, "depth", _frozen(self.depth, (h, w), "depth", np.float32))
+        object.__setattr__(self, "T_base_camera", _frozen(self.T_base_camera, (4, 4), "T_base_camera"))
