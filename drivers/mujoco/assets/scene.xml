@@ -1,0 +1,72 @@
+<!--
+  lag-hw simulation scene: the Panda-kinematics arm of panda.xml on a table, a
+  free box to push, a scene RGB-D camera and lights.
+
+  World frame = robot base frame (link0). The table top is the plane z = 0 (the
+  robot stands on it); the floor is at z = -0.75.
+
+  Physics timestep 1 ms (the driver may override it; the control period must be
+  a whole multiple of it). Environment geoms: contype 1, conaffinity 3 (they touch
+  each other and the arm; see panda.xml).
+
+  Cameras (MuJoCo convention: looking down -z, y up; the camera driver converts
+  to the optical convention x right, y down, z forward):
+    scene_camera  in front of the robot, looking back at the workspace.
+    wrist_camera  on the arm (panda.xml).
+-->
+<mujoco model="lag_hw_scene">
+  <include file="panda.xml"/>
+
+  <option timestep="0.001" integrator="implicitfast" gravity="0 0 -9.81"/>
+
+  <statistic center="0.4 0 0.3" extent="1.0"/>
+
+  <visual>
+    <headlight diffuse="0.5 0.5 0.5" ambient="0.3 0.3 0.3" specular="0 0 0"/>
+    <global offwidth="1280" offheight="960"/>
+    <map znear="0.01" zfar="50"/>
+  </visual>
+
+  <asset>
+    <texture name="floor_tex" type="2d" builtin="checker" rgb1="0.30 0.32 0.35" rgb2="0.22 0.24 0.27"
+             width="256" height="256"/>
+    <material name="floor_mat" texture="floor_tex" texrepeat="8 8" reflectance="0"/>
+    <texture name="table_tex" type="2d" builtin="flat" rgb1="0.55 0.42 0.30" width="64" height="64"/>
+    <material name="table_mat" texture="table_tex" reflectance="0"/>
+  </asset>
+
+  <default>
+    <default class="env">
+      <geom contype="1" conaffinity="3" condim="3" friction="0.8 0.01 0.001"/>
+    </default>
+  </default>
+
+  <worldbody>
+    <light name="key" pos="0.8 -0.6 2.0" dir="-0.3 0.3 -1" diffuse="0.7 0.7 0.7" castshadow="true"/>
+    <light name="fill" pos="-0.5 0.8 1.8" dir="0.3 -0.4 -1" diffuse="0.3 0.3 0.3" castshadow="false"/>
+
+    <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.05" material="floor_mat" class="env"/>
+
+    <body name="table">
+      <geom name="table_top" type="box" pos="0.35 0 -0.025" size="0.65 0.6 0.025" material="table_mat"
+            class="env"/>
+      <geom name="table_leg0" type="box" pos="0.95 0.55 -0.4" size="0.03 0.03 0.35" rgba="0.3 0.3 0.3 1"
+            class="env"/>
+      <geom name="table_leg1" type="box" pos="0.95 -0.55 -0.4" size="0.03 0.03 0.35" rgba="0.3 0.3 0.3 1"
+            class="env"/>
+      <geom name="table_leg2" type="box" pos="-0.25 0.55 -0.4" size="0.03 0.03 0.35" rgba="0.3 0.3 0.3 1"
+            class="env"/>
+      <geom name="table_leg3" type="box" pos="-0.25 -0.55 -0.4" size="0.03 0.03 0.35" rgba="0.3 0.3 0.3 1"
+            class="env"/>
+    </body>
+
+    <body name="box" pos="0.55 0.2 0.03">
+      <freejoint name="box_free"/>
+      <inertial pos="0 0 0" mass="0.2" diaginertia="0.00012 0.00012 0.00012"/>
+      <geom name="box_geom" type="box" size="0.03 0.03 0.03" rgba="0.2 0.45 0.8 1" class="env"/>
+    </body>
+
+    <!-- 1.2 m in front of the base, 0.8 m up, looking at (0.45, 0, 0.15) -->
+    <camera name="scene_camera" pos="1.3 0 0.8" xyaxes="0 1 0 -0.6 0 0.8" fovy="58"/>
+  </worldbody>
+</mujoco>
