@@ -154,11 +154,12 @@ def so3_log(R: ArrayLike) -> Array:
     v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
     if th < 1e-6:
         return 0.5 * v
-    if np.pi - th < 1e-4:
-        # Near pi the antisymmetric part vanishes; take the axis from the symmetric part.
-        B = (R + np.eye(3)) / 2.0
-        i = int(np.argmax(np.diag(B)))
-        axis = B[:, i] / np.sqrt(max(B[i, i], _EPS))
+    if np.pi - th < 1e-3:
+        # Near pi the antisymmetric part vanishes; the symmetric part gives the axis exactly:
+        # (R + R^T)/2 = cos(th) I + (1 - cos(th)) a a^T.
+        aaT = ((R + R.T) / 2.0 - cos * np.eye(3)) / (1.0 - cos)
+        i = int(np.argmax(np.diag(aaT)))
+        axis = aaT[:, i] / np.sqrt(max(aaT[i, i], _EPS))
         axis /= np.linalg.norm(axis)
         if np.dot(axis, v) < 0:
             axis = -axis

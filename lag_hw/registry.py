@@ -82,8 +82,9 @@ def format_validation_error(prefix: str, exc: ValidationError) -> str:
     """One line per problem, each with its field path: ``prefix.field: message``."""
     lines = []
     for err in exc.errors():
-        path = ".".join(str(p) for p in err["loc"])
-        lines.append(f"{prefix}.{path}: {err['msg']}" if path else f"{prefix}: {err['msg']}")
+        path = ".".join(str(p) for p in (prefix, *err["loc"]) if p != "")
+        msg = err["msg"].removeprefix("Value error, ")
+        lines.append(f"{path}: {msg}" if path else msg)
     return "; ".join(lines)
 
 

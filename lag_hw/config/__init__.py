@@ -53,7 +53,7 @@ def parse_config(data: dict, source: str = "config") -> SystemConfig:
     try:
         return SystemConfig.model_validate(data)
     except ValidationError as exc:
-        raise ConfigurationError(f"{source}: " + format_validation_error("config", exc)) from None
+        raise ConfigurationError(f"{source}: " + format_validation_error("", exc)) from None
 
 
 __all__ = ["DeviceSpec", "RobotConfig", "SystemConfig", "load_config", "parse_config"]
