@@ -208,3 +208,20 @@ def interpolate_transform(T0: ArrayLike, T1: ArrayLike, s: float) -> Array:
     T0 = np.asarray(T0, dtype=np.float64)
     T1 = np.asarray(T1, dtype=np.float64)
     return make_transform(slerp(T0[:3, :3], T1[:3, :3], s), (1 - s) * T0[:3, 3] + s * T1[:3, 3])
+
+
+def transform_wrench(T_a_b: ArrayLike, wrench_b: ArrayLike) -> Array:
+    """Express a wrench (6,) [f; tau] given in frame b (torque about b's origin) in frame a (about a's origin).
+
+    f_a = R f_b, tau_a = R tau_b + p x (R f_b), with (R, p) = T_a_b.
+    """
+    T = np.asarray(T_a_b, dtype=np.float64)
+    w = np.asarray(wrench_b, dtype=np.float64)
+    R, p = T[:3, :3], T[:3, 3]
+    f = R @ w[..., :3].T if w.ndim > 1 else R @ w[:3]
+    if w.ndim > 1:
+        f = f.T
+        tau = w[..., 3:] @ R.T + np.cross(p, f)
+    else:
+        tau = R @ w[3:] + np.cross(p, f)
+    return np.concatenate([f, tau], axis=-1)

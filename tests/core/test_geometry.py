@@ -114,3 +114,17 @@ def test_is_rotation_rejects_bad_matrices():
     assert not g.is_rotation(2 * np.eye(3))
     assert not g.is_rotation(np.full((3, 3), np.nan))
     assert not g.is_rotation(np.eye(4))
+
+
+@given(quat, vec3, arrays(np.float64, 6, elements=finite))
+def test_transform_wrench_preserves_power_and_batches(q, p, w):
+    T_a_b = g.make_transform(rot(q), p)
+    w_a = g.transform_wrench(T_a_b, w)
+    # Power is frame independent: a twist V_a = Ad(T_a_b) V_b does the same work on w_a as V_b on w_b.
+    R = T_a_b[:3, :3]
+    v_b, om_b = np.array([0.3, -0.1, 0.2]), np.array([0.05, 0.4, -0.2])
+    om_a = R @ om_b
+    v_a = R @ v_b + np.cross(p, om_a)
+    assert np.isclose(w_a[:3] @ v_a + w_a[3:] @ om_a, w[:3] @ v_b + w[3:] @ om_b, atol=1e-6)
+    np.testing.assert_allclose(g.transform_wrench(g.invert(T_a_b), w_a), w, atol=1e-6)
+    np.testing.assert_allclose(g.transform_wrench(T_a_b, np.stack([w, w]))[1], w_a, atol=1e-9)
