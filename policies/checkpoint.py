@@ -1,0 +1,124 @@
+"""Policy checkpoints: ``model.safetensors`` (weights) + ``config.json`` (architecture, schedule, normalization).
+
+Loading never unpickles: weights come through safetensors, the config through
+JSON and pydantic. A checkpoint whose architecture or schedule differs from what the
+caller expects is refused with a ConfigurationError naming each mismatching field.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Annotated, Any, Literal, Union
+
+import torch
+from pydantic import BaseModel, Field, ValidationError
+from safetensors.torch import load_file, save_file
+
+from lag_hw.errors import ConfigurationError
+from lag_hw.registry import format_validation_error
+from policies.diffusion import NoiseSchedule
+from policies.nets.force import ForcePolicy, ForcePolicyConfig
+from policies.nets.vision import VisionPolicy, VisionPolicyConfig
+from policies.normalization import ActionNormalization, ForceNormalization
+
+FORMAT = "lag-hw-policy/1"
+WEIGHTS = "model.safetensors"
+CONFIG = "config.json"
+
+PolicyConfig = Annotated[Union[ForcePolicyConfig, VisionPolicyConfig], Field(discriminator="kind")]
+
+
+class CheckpointConfig(BaseModel):
+    """Everything needed to rebuild a policy and feed it: the content of ``config.json``."""
+
+    model_config = {"extra": "forbid", "frozen": True}
+
+    format: Literal["lag-hw-policy/1"] = FORMAT
+    policy: PolicyConfig
+    schedule: NoiseSchedule = NoiseSchedule()
+    action_normalization: ActionNormalization = ActionNormalization()
+    force_normalization: ForceNormalization | None = None
+
+
+def build_policy(config: ForcePolicyConfig | VisionPolicyConfig) -> ForcePolicy | VisionPolicy:
+    """A freshly initialised network for an architecture config."""
+    return ForcePolicy(config) if isinstance(config, ForcePolicyConfig) else VisionPolicy(config)
+
+
+def save_checkpoint(path: str | Path, model: ForcePolicy | VisionPolicy, config: CheckpointConfig) -> Path:
+    """Write ``path/model.safetensors`` and ``path/config.json``; returns the directory."""
+    if model.config != config.policy:
+        raise ConfigurationError("the model's architecture differs from config.policy: "
+                                 + "; ".join(_diff(model.config.model_dump(), config.policy.model_dump(), "policy")))
+    d = Path(path)
+    d.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().contiguous().cpu() for k, v in model.state_dict().items()}
+    save_file(state, str(d / WEIGHTS), metadata={"format": FORMAT})
+    (d / CONFIG).write_text(json.dumps(config.model_dump(mode="json"), indent=2) + "\n")
+    return d
+
+
+def read_config(path: str | Path) -> CheckpointConfig:
+    """Parse and validate ``path/config.json``."""
+    f = Path(path) / CONFIG
+    if not f.is_file():
+        raise ConfigurationError(f"{f} does not exist (a checkpoint is a directory with {CONFIG} and {WEIGHTS})")
+    try:
+        data = json.loads(f.read_text())
+    except json.JSONDecodeError as exc:
+        raise ConfigurationError(f"{f}: invalid JSON: {exc}") from None
+    if not isinstance(data, dict) or data.get("format") != FORMAT:
+        found = data.get("format") if isinstance(data, dict) else None
+        raise ConfigurationError(f"{f}: unknown checkpoint format {found!r}; expected {FORMAT!r}")
+    try:
+        return CheckpointConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigurationError(f"{f}: " + format_validation_error("config", exc)) from None
+
+
+def load_checkpoint(path: str | Path, expect_policy: ForcePolicyConfig | VisionPolicyConfig | None = None,
+                    expect_schedule: NoiseSchedule | None = None) -> tuple[ForcePolicy | VisionPolicy, CheckpointConfig]:
+    """Rebuild the network from config.json, load the safetensors weights, refuse mismatches.
+
+    ``expect_policy`` / ``expect_schedule``: what the caller was built for (e.g. the
+    schedule of the policy it will be composed with); any differing field is an error.
+    """
+    d = Path(path)
+    cfg = read_config(d)
+    problems: list[str] = []
+    if expect_policy is not None:
+        problems += _diff(cfg.policy.model_dump(), expect_policy.model_dump(), "policy")
+    if expect_schedule is not None:
+        problems += _diff(cfg.schedule.model_dump(), expect_schedule.model_dump(), "schedule")
+    if problems:
+        raise ConfigurationError(f"checkpoint {d} does not match (checkpoint != expected): " + "; ".join(problems))
+    model = build_policy(cfg.policy)
+    weights = d / WEIGHTS
+    if not weights.is_file():
+        raise ConfigurationError(f"{weights} does not exist")
+    try:
+        state = load_file(str(weights))
+    except Exception as exc:  # safetensors raises its own error types for corrupt files
+        raise ConfigurationError(f"{weights}: not a readable safetensors file ({exc})") from None
+    own = model.state_dict()
+    missing = sorted(set(own) - set(state))
+    unexpected = sorted(set(state) - set(own))
+    shapes = [f"{k}: {tuple(state[k].shape)} != {tuple(v.shape)}" for k, v in own.items()
+              if k in state and state[k].shape != v.shape]
+    if missing or unexpected or shapes:
+        raise ConfigurationError(f"{weights} does not fit the architecture in {CONFIG}: "
+                                 f"missing {missing[:5]}, unexpected {unexpected[:5]}, shape mismatches {shapes[:5]}")
+    model.load_state_dict(state, strict=True)
+    return model.eval(), cfg
+
+
+def _diff(found: Any, expected: Any, prefix: str) -> list[str]:
+    if isinstance(found, dict) and isinstance(expected, dict):
+        out: list[str] = []
+        for key in sorted(set(found) | set(expected)):
+            out += _diff(found.get(key), expected.get(key), f"{prefix}.{key}")
+        return out
+    if isinstance(found, (list, tuple)) and isinstance(expected, (list, tuple)):
+        found, expected = list(found), list(expected)
+    return [] if found == expected else [f"{prefix}: {found!r} != {expected!r}"]

@@ -1,0 +1,1 @@
+"""Networks of the policies (torch): temporal UNet, force policy, point encoder, vision policy."""

@@ -1,0 +1,1 @@
+"""Vision observation processing (numpy): RGB-D frames -> point clouds."""

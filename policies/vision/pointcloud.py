@@ -1,0 +1,87 @@
+"""RGB-D -> fixed-size point cloud for the vision policy (numpy only, no driver imports).
+
+Pipeline: back-project depth (pinhole, optical frame x right / y down / z forward) ->
+base frame via ``T_base_camera`` -> workspace crop (axis-aligned box in the base
+frame, m) -> voxel downsample (one point per voxel) -> random choice of exactly
+``num_points`` -> expressed in the TCP frame at the query time (the frame the
+relative actions live in) -> (N, 6) float32 [xyz (m), rgb in [0, 1]].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from pydantic import BaseModel, Field, model_validator
+
+from lag_hw.errors import LagHwError
+from lag_hw.geometry import invert, transform_points
+from lag_hw.types import CameraIntrinsics, RGBDFrame
+
+
+class EmptyPointCloudError(LagHwError, ValueError):
+    """No valid depth point is left inside the workspace (camera blocked, wrong extrinsics or crop)."""
+
+
+class PointCloudConfig(BaseModel):
+    """Workspace crop (base frame, m), voxel size (m, 0 = off) and the fixed output size."""
+
+    model_config = {"extra": "forbid", "frozen": True}
+
+    workspace_lower: tuple[float, float, float] = (-0.2, -0.6, -0.05)
+    workspace_upper: tuple[float, float, float] = (1.0, 0.6, 0.8)
+    voxel_size: float = Field(0.005, ge=0.0)
+    num_points: int = Field(1024, ge=1)
+
+    @model_validator(mode="after")
+    def _box(self) -> "PointCloudConfig":
+        if any(hi <= lo for lo, hi in zip(self.workspace_lower, self.workspace_upper)):
+            raise ValueError(f"workspace_upper {self.workspace_upper} must exceed workspace_lower "
+                             f"{self.workspace_lower} on every axis")
+        return self
+
+
+def depth_to_points(depth: ArrayLike, intrinsics: CameraIntrinsics, T_base_camera: ArrayLike,
+                    rgb: ArrayLike | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Depth (H, W) m along the optical axis (0/NaN = no return) -> points (M, 3) in the base frame, colors (M, 3) in [0, 1]."""
+    d = np.asarray(depth, dtype=np.float64)
+    if d.shape != (intrinsics.height, intrinsics.width):
+        raise ValueError(f"depth must have shape ({intrinsics.height}, {intrinsics.width}), got {d.shape}")
+    v, u = np.nonzero(np.isfinite(d) & (d > 0))
+    z = d[v, u]
+    P_cam = np.stack([(u - intrinsics.cx) * z / intrinsics.fx, (v - intrinsics.cy) * z / intrinsics.fy, z], axis=-1)
+    colors = np.zeros_like(P_cam) if rgb is None else np.asarray(rgb)[v, u].astype(np.float64) / 255.0
+    return transform_points(T_base_camera, P_cam), colors
+
+
+def crop_workspace(points: NDArray, colors: NDArray, lower: ArrayLike, upper: ArrayLike) -> tuple[NDArray, NDArray]:
+    """Keep points (M, 3) inside the box [lower, upper] (3,) m."""
+    keep = np.all((points >= np.asarray(lower)) & (points <= np.asarray(upper)), axis=-1)
+    return points[keep], colors[keep]
+
+
+def voxel_downsample(points: NDArray, colors: NDArray, voxel_size: float) -> tuple[NDArray, NDArray]:
+    """One point (the first met) per voxel of edge ``voxel_size`` m; 0 disables."""
+    if voxel_size <= 0 or len(points) == 0:
+        return points, colors
+    keys = np.floor(points / voxel_size).astype(np.int64)
+    _, first = np.unique(keys, axis=0, return_index=True)
+    first.sort()
+    return points[first], colors[first]
+
+
+def sample_fixed(points: NDArray, colors: NDArray, n: int, rng: np.random.Generator) -> tuple[NDArray, NDArray]:
+    """Exactly n points: without replacement when there are enough, else with replacement."""
+    if len(points) == 0:
+        raise EmptyPointCloudError("no points left to sample: check the camera, its extrinsics and the workspace crop")
+    idx = rng.choice(len(points), size=n, replace=len(points) < n)
+    return points[idx], colors[idx]
+
+
+def frame_to_cloud(frame: RGBDFrame, T_base_tcp: ArrayLike, config: PointCloudConfig,
+                   rng: np.random.Generator) -> NDArray[np.float32]:
+    """An RGBDFrame and the TCP pose at the query -> (num_points, 6) float32 [xyz in the TCP frame, rgb]."""
+    P, C = depth_to_points(frame.depth, frame.intrinsics, frame.T_base_camera, frame.rgb)
+    P, C = crop_workspace(P, C, config.workspace_lower, config.workspace_upper)
+    P, C = voxel_downsample(P, C, config.voxel_size)
+    P, C = sample_fixed(P, C, config.num_points, rng)
+    return np.concatenate([transform_points(invert(T_base_tcp), P), C], axis=-1).astype(np.float32)
