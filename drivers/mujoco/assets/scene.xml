@@ -5,6 +5,8 @@
   World frame = robot base frame (link0). The table top is the plane z = 0 (the
   robot stands on it); the floor is at z = -0.75.
 
+  No shadows: with Mesa (llvmpipe) they make a 320x240 frame about 4x slower.
+
   Physics timestep 1 ms (the driver may override it; the control period must be
   a whole multiple of it). Environment geoms: contype 1, conaffinity 3 (they touch
   each other and the arm; see panda.xml).
@@ -42,7 +44,7 @@
   </default>
 
   <worldbody>
-    <light name="key" pos="0.8 -0.6 2.0" dir="-0.3 0.3 -1" diffuse="0.7 0.7 0.7" castshadow="true"/>
+    <light name="key" pos="0.8 -0.6 2.0" dir="-0.3 0.3 -1" diffuse="0.7 0.7 0.7" castshadow="false"/>
     <light name="fill" pos="-0.5 0.8 1.8" dir="0.3 -0.4 -1" diffuse="0.3 0.3 0.3" castshadow="false"/>
 
     <geom name="floor" type="plane" pos="0 0 -0.75" size="3 3 0.05" material="floor_mat" class="env"/>
@@ -66,7 +68,7 @@
       <geom name="box_geom" type="box" size="0.03 0.03 0.03" rgba="0.2 0.45 0.8 1" class="env"/>
     </body>
 
-    <!-- 1.2 m in front of the base, 0.8 m up, looking at (0.45, 0, 0.15) -->
-    <camera name="scene_camera" pos="1.3 0 0.8" xyaxes="0 1 0 -0.6 0 0.8" fovy="58"/>
+    <!-- 1.6 m in front of the base, 1.1 m up, looking at (0.3, 0, 0.35) -->
+    <camera name="scene_camera" pos="1.6 0 1.1" xyaxes="0 1 0 -0.5 0 0.866" fovy="58"/>
   </worldbody>
 </mujoco>
