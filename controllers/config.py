@@ -1,0 +1,177 @@
+"""Configuration of the Cartesian impedance controller, its QP, safety layer and 1 kHz loop.
+
+Every model forbids unknown keys and validates ranges, so a typo or a negative gain is
+a :class:`~lag_hw.errors.ConfigurationError` naming the field path (use :func:`parse_controller_config`).
+Units are SI throughout: N/m, N m/rad, N m, N m/s, m, rad, s, Hz.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Literal
+
+from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
+
+from lag_hw.errors import ConfigurationError
+from lag_hw.registry import format_validation_error
+
+Vec3 = tuple[float, float, float]
+
+
+class _Model(BaseModel):
+    model_config = {"extra": "forbid", "frozen": True}
+
+
+def _finite_nonneg(values: tuple[float, ...], name: str) -> tuple[float, ...]:
+    for v in values:
+        if not math.isfinite(v) or v < 0:
+            raise ValueError(f"{name} must be finite and >= 0, got {v}")
+    return values
+
+
+class ImpedanceGains(_Model):
+    """Cartesian impedance gains, axes of the robot base frame.
+
+    ``damping_ratio`` zeta gives the damping per axis: ``D = 2 zeta sqrt(K)`` for
+    ``damping_model="unit_mass"`` (franka_ros / crisp convention), or
+    ``D = 2 zeta sqrt(K Lambda_ii)`` for ``"mass_aware"``, with Lambda the task-space
+    inertia (J M^-1 J^T)^-1 at the current configuration (critically damped per axis
+    when zeta = 1, whatever the arm's effective mass at the TCP).
+    """
+
+    translational_stiffness: Vec3 = (300.0, 300.0, 300.0)
+    rotational_stiffness: Vec3 = (20.0, 20.0, 20.0)
+    damping_ratio: float = Field(1.0, ge=0.0, le=10.0)
+    damping_model: Literal["unit_mass", "mass_aware"] = "mass_aware"
+    nullspace_stiffness: float = Field(2.0, ge=0.0, le=100.0)
+    #: per-joint clamp of the nullspace posture torque (N m)
+    nullspace_torque_max: float = Field(5.0, ge=0.0, le=50.0)
+
+    @field_validator("translational_stiffness", "rotational_stiffness")
+    @classmethod
+    def _check(cls, v: Vec3, info) -> Vec3:
+        return _finite_nonneg(v, info.field_name)  # type: ignore[return-value]
+
+
+class CompensationConfig(_Model):
+    """Which model terms are added to the impedance torque (off when the arm does it itself)."""
+
+    gravity: bool = True
+    coriolis: bool = True
+
+
+class LimitsConfig(_Model):
+    """Limits of the impedance law and of the output torque.
+
+    ``torque_limits`` (N m per joint) default to the arm description's limits when None.
+    """
+
+    max_position_error: float = Field(0.1, gt=0.0, le=1.0)
+    max_orientation_error: float = Field(0.5, gt=0.0, le=math.pi)
+    max_torque_rate: float = Field(1000.0, gt=0.0, le=1e5)
+    torque_limits: tuple[float, ...] | None = None
+    #: gains move to a new value linearly over this time (s); 0 = step (not recommended)
+    gain_ramp_time: float = Field(0.5, ge=0.0, le=10.0)
+
+    @field_validator("torque_limits")
+    @classmethod
+    def _positive(cls, v: tuple[float, ...] | None) -> tuple[float, ...] | None:
+        if v is not None and any(not (math.isfinite(x) and x > 0) for x in v):
+            raise ValueError(f"torque limits must be finite and > 0, got {v}")
+        return v
+
+
+class QPConfig(_Model):
+    """The torque QP (OSQP). ``weights`` per joint default to 1.
+
+    Joint-limit rows keep the next velocity within ``dq_max`` and within
+    ``(q_limit - q) / position_horizon`` so the next state stays inside the limits.
+    """
+
+    enabled: bool = True
+    weights: tuple[float, ...] | None = None
+    slack_weight: float = Field(1e4, gt=0.0)
+    position_horizon: float = Field(0.05, gt=0.0, le=1.0)
+    time_limit: float = Field(200e-6, gt=0.0, le=0.01)
+    max_iter: int = Field(200, ge=1, le=10000)
+    eps: float = Field(1e-5, gt=0.0, le=1e-1)
+
+
+class SafetyConfig(_Model):
+    """Safety layer: target shaping, soft limits, latched faults, watchdog, recovery."""
+
+    workspace_min: Vec3 = (-0.9, -0.9, 0.0)
+    workspace_max: Vec3 = (0.9, 0.9, 1.2)
+    #: hard workspace violation once the measured TCP leaves the box by more than this (m)
+    workspace_tolerance: float = Field(0.02, ge=0.0, le=0.5)
+    max_tcp_speed: float = Field(0.25, gt=0.0, le=2.0)
+    max_tcp_angular_speed: float = Field(1.0, gt=0.0, le=10.0)
+    #: soft joint-limit zone width (rad) and repulsion stiffness (N m/rad), joint damping in it (N m s/rad)
+    joint_soft_margin: float = Field(0.15, ge=0.0, le=1.0)
+    joint_repulsion_stiffness: float = Field(30.0, ge=0.0, le=1000.0)
+    joint_repulsion_damping: float = Field(2.0, ge=0.0, le=100.0)
+    #: hard joint-limit violation beyond the model limit by more than this (rad)
+    joint_limit_tolerance: float = Field(0.01, ge=0.0, le=0.5)
+    #: contact reflex: |F| at the F/T sensor above this latches a stop (N); None disables
+    contact_force_threshold: float | None = Field(60.0, gt=0.0)
+    ft_max_age: float = Field(0.005, gt=0.0, le=1.0)
+    #: planner watchdog: hold the last target after ``hold_after`` s without a new target,
+    #: and bring the arm to a damped stop at its current pose after ``stop_after`` s
+    watchdog_hold_after: float = Field(0.1, gt=0.0)
+    watchdog_stop_after: float = Field(0.5, gt=0.0)
+    #: joint damping of the hold / stop controller (N m s/rad)
+    hold_damping: float = Field(10.0, ge=0.0, le=200.0)
+    #: this many consecutive missed ticks latch a safe stop
+    max_consecutive_misses: int = Field(5, ge=1)
+    max_recover_attempts: int = Field(3, ge=1)
+
+    @model_validator(mode="after")
+    def _order(self) -> "SafetyConfig":
+        if any(lo >= hi for lo, hi in zip(self.workspace_min, self.workspace_max)):
+            raise ValueError(f"workspace_min {self.workspace_min} must be below workspace_max {self.workspace_max}")
+        if self.watchdog_stop_after < self.watchdog_hold_after:
+            raise ValueError("watchdog_stop_after must be >= watchdog_hold_after")
+        return self
+
+
+class LoopConfig(_Model):
+    """The control thread: rate, deadline spin, real-time priority."""
+
+    rate_hz: float = Field(1000.0, gt=0.0, le=10000.0)
+    spin_s: float = Field(150e-6, ge=0.0, le=0.005)
+    realtime_priority: int = Field(80, ge=0, le=99)
+
+    @property
+    def period(self) -> float:
+        return 1.0 / self.rate_hz
+
+
+class ControllerConfig(_Model):
+    """Everything the Cartesian impedance controller stack needs."""
+
+    gains: ImpedanceGains = Field(default_factory=ImpedanceGains)
+    compensation: CompensationConfig = Field(default_factory=CompensationConfig)
+    limits: LimitsConfig = Field(default_factory=LimitsConfig)
+    qp: QPConfig = Field(default_factory=QPConfig)
+    safety: SafetyConfig = Field(default_factory=SafetyConfig)
+    loop: LoopConfig = Field(default_factory=LoopConfig)
+    #: nullspace posture (rad per joint); None = the configuration at start
+    posture: tuple[float, ...] | None = None
+
+
+def parse_controller_config(data: dict | None = None, source: str = "controller") -> ControllerConfig:
+    """Validate a mapping; errors are one ConfigurationError line per problem with its field path."""
+    try:
+        return ControllerConfig.model_validate(data or {})
+    except ValidationError as exc:
+        raise ConfigurationError(format_validation_error(source, exc)) from None
+
+
+def validate_gains(data: ImpedanceGains | dict) -> ImpedanceGains:
+    """Gains from a mapping (or pass-through), ConfigurationError with field paths on bad values."""
+    if isinstance(data, ImpedanceGains):
+        return data
+    try:
+        return ImpedanceGains.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigurationError(format_validation_error("gains", exc)) from None

@@ -1,0 +1,307 @@
+"""The Cartesian impedance controller: a Polymetis-style ``step(state) -> torques`` object.
+
+One tick (:meth:`ImpedanceController.step`), all in the loop's time ``now`` (s):
+
+1. model terms at (q, dq) (Pinocchio);
+2. safety checks: timing (consecutive missed ticks), hard joint / workspace limits,
+   contact reflex on the F/T force, F/T freshness; planner watchdog;
+3. the commanded target by mode: TRACK samples the trajectory buffer and shapes it
+   (workspace clip, TCP speed limit); HOLD keeps the shaped target (F/T stale, or the
+   planner silent for ``watchdog_hold_after``); STOP (planner silent for
+   ``watchdog_stop_after``) and FAULT (latched) hold the measured pose where they began,
+   with extra joint damping (a damped stop);
+4. impedance torque + soft joint-limit repulsion -> torque QP -> torque clamp and rate
+   limit (:class:`~controllers.safety.TorqueLimiter`, the last gate).
+
+An exception anywhere in 1-4 latches a ``controller_exception`` fault and the same tick
+returns the hold torque (compensation minus joint damping, rate-limited from the last
+torque), so the process lives and the arm holds. Every returned torque is finite,
+within limits and within one rate step of the previous one.
+"""
+
+from __future__ import annotations
+
+import enum
+import threading
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from controllers.config import ControllerConfig, ImpedanceGains
+from controllers.impedance import CartesianImpedance
+from controllers.model import ModelTerms, RobotModel
+from controllers.qp import TorqueQP
+from controllers.safety import FaultLatch, TargetShaper, TorqueLimiter, joint_limit_repulsion
+from controllers.trajectory import TrajectoryBuffer
+from lag_hw.errors import ConfigurationError, SafetyViolationError
+from lag_hw.interfaces import ArmDescription
+from lag_hw.types import ArmState, Pose, WrenchSample
+
+Array = NDArray[np.float64]
+
+
+class Mode(enum.Enum):
+    TRACK = "track"
+    HOLD = "hold"
+    STOP = "stop"
+    FAULT = "fault"
+
+
+@dataclass(frozen=True)
+class ControlOutput:
+    """What one tick produced: torque (n,) N m, the mode, and whether the QP solution was used."""
+
+    tau: Array
+    mode: Mode
+    qp_used: bool
+
+
+@dataclass
+class ControllerStats:
+    ticks: int = 0
+    missed_ticks: int = 0
+    qp_fallbacks: int = 0
+    exceptions: int = 0
+    ft_stale_ticks: int = 0
+    watchdog_stops: int = 0
+
+
+class ImpedanceController:
+    """Cartesian impedance controller for one arm. Thread-safe: a planner thread may push
+    targets and change gains while the loop thread steps.
+
+    Args:
+        model: Pinocchio model of the arm (same joints, order and TCP frame as ``description``).
+        description: the arm's limits and flags.
+        config: controller configuration.
+        dt: control period (s); the rate limit is per tick of this length.
+        expects_ft: True when an F/T sensor feeds the reflex: a missing / stale / invalid
+            wrench then holds the target (force-dependent motion stops).
+    """
+
+    def __init__(self, model: RobotModel, description: ArmDescription, config: ControllerConfig | None = None,
+                 dt: float | None = None, expects_ft: bool = False) -> None:
+        self.config = config if config is not None else ControllerConfig()
+        self.dt = float(dt if dt is not None else self.config.loop.period)
+        if model.n != description.dof:
+            raise ConfigurationError(f"model has {model.n} joints, arm description {description.dof}")
+        self.model, self.description, self.expects_ft = model, description, expects_ft
+        n = model.n
+        lim = self.config.limits
+        tau_max = np.asarray(lim.torque_limits if lim.torque_limits is not None else description.torque_limits,
+                             dtype=np.float64)
+        if tau_max.shape != (n,):
+            raise ConfigurationError(f"limits.torque_limits must have {n} values, got {tau_max.shape[0]}")
+        self.tau_max = np.minimum(tau_max, description.torque_limits)
+        self.q_min = np.maximum(model.q_min, description.q_min)
+        self.q_max = np.minimum(model.q_max, description.q_max)
+        self.limiter = TorqueLimiter(self.tau_max, lim.max_torque_rate, self.dt)
+        self.qp = TorqueQP(n, self.dt, self.q_min, self.q_max, description.dq_max, self.config.qp)
+        comp = self.config.compensation
+        if description.compensates_gravity:
+            comp = comp.model_copy(update={"gravity": False})
+        self._posture_cfg = None if self.config.posture is None else np.asarray(self.config.posture, dtype=np.float64)
+        if self._posture_cfg is not None and self._posture_cfg.shape != (n,):
+            raise ConfigurationError(f"posture must have {n} values, got {self._posture_cfg.shape[0]}")
+        self.impedance = CartesianImpedance(self.config.gains, lim, comp, np.zeros(n))
+        self.latch = FaultLatch(max_attempts=self.config.safety.max_recover_attempts)
+        self.stats = ControllerStats()
+        self._lock = threading.RLock()
+        self._consecutive_misses = 0
+        self._mode = Mode.TRACK
+        self._hold_pose: Array | None = None
+        self._terms: ModelTerms | None = None
+        self._wrench: WrenchSample | None = None
+        self._ft_fresh = not expects_ft
+        self.buffer: TrajectoryBuffer | None = None
+        self.shaper: TargetShaper | None = None
+        self.tau_prev = np.zeros(n)
+
+    # ---------------------------------------------------------------- setup and commands
+    def reset(self, state: ArmState, now: float) -> None:
+        """Start (or restart) at ``state``: target = current TCP pose, posture = q unless configured."""
+        with self._lock:
+            q, dq = state.joints.q, state.joints.dq
+            terms = self.model.compute(q, dq)
+            self._terms = terms
+            T = terms.T_base_tcp
+            self.buffer = TrajectoryBuffer(T, t0=now)
+            self.shaper = TargetShaper(self.config.safety, T)
+            self.impedance.posture = self._posture_cfg if self._posture_cfg is not None else q.copy()
+            tau0 = np.asarray(state.joints.tau, dtype=np.float64)
+            self.tau_prev = np.clip(np.where(np.isfinite(tau0), tau0, 0.0), -self.tau_max, self.tau_max)
+            self._mode, self._hold_pose, self._consecutive_misses = Mode.TRACK, None, 0
+
+    def _require_started(self) -> TrajectoryBuffer:
+        if self.buffer is None:
+            raise SafetyViolationError("controller not started: call reset(state, now) first")
+        return self.buffer
+
+    def push_target(self, t: float, T_base_tcp: ArrayLike | Pose, now: float) -> bool:
+        """Queue an absolute TCP target for time ``t`` (s). False if dropped (past / out of order).
+
+        Raises InvalidCommandError for a malformed pose and SafetyViolationError while a
+        fault is latched (no automatic restart: call :meth:`recover`).
+        """
+        buf = self._require_started()
+        if self.latch.latched:
+            raise SafetyViolationError(f"target refused: fault {self.latch.fault.kind!r} latched "
+                                       f"({self.latch.fault.message}); call recover()")
+        return buf.push(t, T_base_tcp, now)
+
+    def set_gains(self, gains: ImpedanceGains | dict) -> ImpedanceGains:
+        """Request new gains; they are reached by a linear ramp. Invalid gains raise ConfigurationError."""
+        with self._lock:
+            return self.impedance.set_gains(gains)
+
+    @property
+    def mode(self) -> Mode:
+        return self._mode
+
+    # ---------------------------------------------------------------- the tick
+    def step(self, state: ArmState, now: float, wrench: WrenchSample | None = None, missed: int = 0) -> ControlOutput:
+        """Torques for this tick. ``missed``: control periods skipped since the previous tick."""
+        with self._lock:
+            self.stats.ticks += 1
+            qp_used = False
+            try:
+                self._require_started()
+                tau, qp_used = self._step(state, now, wrench, missed)
+            except Exception as exc:  # noqa: BLE001 - any failure must end in a hold, not a dead loop
+                self.stats.exceptions += 1
+                self.latch.trip("controller_exception", f"{type(exc).__name__}: {exc}", now)
+                self._mode = Mode.FAULT
+                tau = self._hold_torque(state)
+            self.tau_prev = tau
+            return ControlOutput(tau=tau.copy(), mode=self._mode, qp_used=qp_used)
+
+    def _step(self, state: ArmState, now: float, wrench: WrenchSample | None, missed: int) -> tuple[Array, bool]:
+        cfg = self.config.safety
+        q, dq = state.joints.q, state.joints.dq
+        terms = self.model.compute(q, dq)
+        self._terms = terms
+        self._check_timing(missed, now)
+        self._check_ft(wrench, now)
+        self._check_limits(terms, now)
+        mode = self._select_mode(now, terms)
+        if mode is Mode.TRACK:
+            T_cmd = self.shaper.step(self.buffer.sample(now), self.dt)
+        elif mode is Mode.HOLD:
+            T_cmd = self.shaper.T
+        else:
+            T_cmd = self._hold_pose
+        tau_d = self.impedance.step(terms, T_cmd, self.dt)
+        tau_d = tau_d + joint_limit_repulsion(q, dq, self.q_min, self.q_max, cfg)
+        if mode in (Mode.STOP, Mode.FAULT):
+            tau_d = tau_d - cfg.hold_damping * dq
+        lo, hi = self.limiter.bounds(self.tau_prev)
+        used = False
+        if self.config.qp.enabled:
+            # The bias the arm itself does not cancel (the QP predicts the next velocity with it).
+            b = terms.bias - terms.gravity if self.description.compensates_gravity else terms.bias
+            tau, used = self.qp.solve(tau_d, lo, hi, q, dq, terms.Minv, b)
+            if not used:
+                self.stats.qp_fallbacks += 1
+        else:
+            tau = tau_d
+        return self.limiter.apply(tau, self.tau_prev), used
+
+    def _hold_torque(self, state: ArmState) -> Array:
+        """Compensation minus joint damping, rate-limited from the last torque; never raises."""
+        try:
+            dq = np.asarray(state.joints.dq, dtype=np.float64)
+            terms = self.model.compute(state.joints.q, dq)
+            tau = self.impedance.hold_torque(terms, self.config.safety.hold_damping)
+        except Exception:  # noqa: BLE001 - the model itself failed: keep the last torque
+            tau = self.tau_prev
+        return self.limiter.apply(tau, self.tau_prev)
+
+    # ---------------------------------------------------------------- safety checks
+    def _trip(self, kind: str, message: str, now: float) -> None:
+        if self.latch.trip(kind, message, now):
+            self._hold_pose = self._terms.T_base_tcp.copy()
+            self._mode = Mode.FAULT
+
+    def _check_timing(self, missed: int, now: float) -> None:
+        if missed > 0:
+            self.stats.missed_ticks += missed
+            self._consecutive_misses += 1
+            K = self.config.safety.max_consecutive_misses
+            if self._consecutive_misses >= K:
+                self._trip("overrun", f"{self._consecutive_misses} consecutive late ticks (limit {K})", now)
+        else:
+            self._consecutive_misses = 0
+
+    def _check_ft(self, wrench: WrenchSample | None, now: float) -> None:
+        cfg = self.config.safety
+        self._wrench = wrench
+        fresh = wrench is not None and wrench.valid and (now - wrench.t) <= cfg.ft_max_age
+        self._ft_fresh = fresh or not self.expects_ft
+        if self.expects_ft and not fresh:
+            self.stats.ft_stale_ticks += 1
+        if fresh and cfg.contact_force_threshold is not None:
+            f = float(np.linalg.norm(wrench.force))
+            if f > cfg.contact_force_threshold:
+                self._trip("contact_force", f"contact force {f:.1f} N above {cfg.contact_force_threshold:.1f} N", now)
+
+    def _limit_violations(self, terms: ModelTerms) -> list[str]:
+        cfg = self.config.safety
+        out = []
+        tol = cfg.joint_limit_tolerance
+        outside = (terms.q < self.q_min - tol) | (terms.q > self.q_max + tol)
+        for i in (np.flatnonzero(outside) if outside.any() else ()):
+            out.append(f"joint {self.description.joint_names[i]} at {terms.q[i]:.4f} rad outside "
+                       f"[{self.q_min[i]:.4f}, {self.q_max[i]:.4f}]")
+        p = terms.T_base_tcp[:3, 3]
+        if not self.shaper.inside_workspace(p):
+            out.append(f"TCP at {np.round(p, 4).tolist()} m outside workspace "
+                       f"{list(cfg.workspace_min)}..{list(cfg.workspace_max)}")
+        return out
+
+    def _check_limits(self, terms: ModelTerms, now: float) -> None:
+        for v in self._limit_violations(terms):
+            self._trip("workspace" if v.startswith("TCP") else "joint_limit", v, now)
+
+    def _select_mode(self, now: float, terms: ModelTerms) -> Mode:
+        cfg = self.config.safety
+        if self.latch.latched:
+            mode = Mode.FAULT
+        else:
+            silent = now - self.buffer.last_arrival
+            if silent > cfg.watchdog_stop_after:
+                if self._mode is not Mode.STOP:
+                    self.stats.watchdog_stops += 1
+                    self._hold_pose = terms.T_base_tcp.copy()
+                    self.shaper.reset(self._hold_pose)
+                mode = Mode.STOP
+            elif silent > cfg.watchdog_hold_after or not self._ft_fresh:
+                mode = Mode.HOLD
+            else:
+                mode = Mode.TRACK
+        self._mode = mode
+        return mode
+
+    # ---------------------------------------------------------------- recovery
+    def recover(self, now: float) -> None:
+        """Explicit recovery from a latched fault (bounded attempts, see FaultLatch).
+
+        Succeeds only when the arm is back inside its limits and the contact force is
+        below the reflex threshold; then the target is reset to the current TCP pose.
+        Raises SafetyViolationError otherwise.
+        """
+        with self._lock:
+            if self._terms is None or self.buffer is None:
+                raise SafetyViolationError("controller not started: call reset(state, now) first")
+            still = self._limit_violations(self._terms)
+            thr = self.config.safety.contact_force_threshold
+            w = self._wrench
+            if self.expects_ft and not self._ft_fresh:
+                still.append("F/T data stale")
+            elif w is not None and thr is not None and float(np.linalg.norm(w.force)) > thr:
+                still.append(f"contact force {float(np.linalg.norm(w.force)):.1f} N above {thr:.1f} N")
+            self.latch.recover(still)
+            T = self._terms.T_base_tcp.copy()
+            self.buffer.reset(T, now)
+            self.shaper.reset(T)
+            self._mode, self._hold_pose, self._consecutive_misses = Mode.TRACK, None, 0

@@ -1,0 +1,154 @@
+"""Cartesian impedance law with nullspace posture and model compensation.
+
+    e   = [clip(p_d - p, 0.1 m); clip(log(R_d R^T), 0.5 rad)]      (6,), base-frame axes
+    F   = K e - D J dq                                              (6,)
+    tau = J^T F + clamp(N (k_ns (q_0 - q) - d_ns dq), 5 N m) + g(q) + C(q, dq) dq
+
+J is the LOCAL_WORLD_ALIGNED TCP Jacobian, so e_rot is the world-frame rotation
+vector taking the current orientation to the target. K = diag(k_t, k_r) per axis.
+Damping per axis (``ImpedanceGains.damping_model``):
+
+- ``unit_mass``: D_i = 2 zeta sqrt(K_i) (franka_ros, crisp), the critical damping of a
+  unit mass; under-damped when the effective TCP mass is above 1 kg.
+- ``mass_aware`` (default): D_i = 2 zeta sqrt(K_i Lambda_ii), Lambda = (J M^-1 J^T)^-1
+  the task-space inertia; critically damped per axis at zeta = 1.
+
+The nullspace projector is dynamically consistent: N = I - J^T Jbar^T with
+Jbar = M^-1 J^T Lambda; d_ns = 2 sqrt(k_ns). Gains change live through
+:class:`GainRamp`: a new set is reached linearly over ``ramp_time``, never stepped.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from controllers.config import CompensationConfig, ImpedanceGains, LimitsConfig, validate_gains
+from controllers.model import ModelTerms
+from lag_hw.geometry import so3_log
+
+Array = NDArray[np.float64]
+
+_LAMBDA_REG = 1e-6  # regularises J M^-1 J^T near singularities
+
+
+def _gain_vector(g: ImpedanceGains) -> Array:
+    """[k_t (3), k_r (3), zeta, k_ns] (8,)"""
+    return np.array([*g.translational_stiffness, *g.rotational_stiffness, g.damping_ratio, g.nullspace_stiffness])
+
+
+def clip_norm(v: Array, max_norm: float) -> Array:
+    """v scaled down to norm ``max_norm`` if longer."""
+    n = math.sqrt(float(v @ v))
+    return v if n <= max_norm else v * (max_norm / n)
+
+
+class GainRamp:
+    """Current gains moving linearly towards the latest requested gains.
+
+    ``advance(dt)`` moves every gain by at most |goal - start| dt / ramp_time, so all
+    gains arrive together after ``ramp_time`` seconds.
+    """
+
+    def __init__(self, gains: ImpedanceGains, ramp_time: float) -> None:
+        self.requested = gains
+        self._x = _gain_vector(gains)
+        self._start = self._x.copy()
+        self._goal = self._x.copy()
+        self.ramp_time = ramp_time
+
+    def set(self, gains: ImpedanceGains | dict) -> ImpedanceGains:
+        """Request new gains (validated: negative/NaN gains raise ConfigurationError)."""
+        g = validate_gains(gains)
+        self.requested = g
+        self._start = self._x.copy()
+        self._goal = _gain_vector(g)
+        if self.ramp_time <= 0:
+            self._x = self._goal.copy()
+        return g
+
+    def advance(self, dt: float) -> Array:
+        if self.ramp_time > 0 and not np.array_equal(self._x, self._goal):
+            step = np.abs(self._goal - self._start) * (dt / self.ramp_time)
+            self._x = self._x + np.clip(self._goal - self._x, -step, step)
+        return self._x
+
+    @property
+    def current(self) -> Array:
+        """[k_t (3), k_r (3), zeta, k_ns] (8,) now in use."""
+        return self._x.copy()
+
+    @property
+    def ramping(self) -> bool:
+        return not np.array_equal(self._x, self._goal)
+
+
+@dataclass
+class ImpedanceTerms:
+    """Diagnostics of the last step: task error e (6,), task force F (6,), nullspace torque (n,)."""
+
+    error: Array
+    force: Array
+    nullspace: Array
+
+
+class CartesianImpedance:
+    """tau = impedance(model terms, target); see the module docstring for the law."""
+
+    def __init__(self, gains: ImpedanceGains, limits: LimitsConfig, compensation: CompensationConfig,
+                 posture: Array) -> None:
+        self.gains = GainRamp(gains, limits.gain_ramp_time)
+        self.damping_model = gains.damping_model
+        self.limits = limits
+        self.compensation = compensation
+        self.posture = np.asarray(posture, dtype=np.float64).copy()
+        self.last: ImpedanceTerms | None = None
+        self._reg = _LAMBDA_REG * np.eye(6)
+
+    def set_gains(self, gains: ImpedanceGains | dict) -> ImpedanceGains:
+        g = self.gains.set(gains)
+        self.damping_model = g.damping_model
+        return g
+
+    def task_error(self, T_base_tcp: Array, T_target: Array) -> Array:
+        """e (6,) = [position error m; rotation vector rad], each clipped to its limit."""
+        e_p = clip_norm(T_target[:3, 3] - T_base_tcp[:3, 3], self.limits.max_position_error)
+        e_r = clip_norm(so3_log(T_target[:3, :3] @ T_base_tcp[:3, :3].T), self.limits.max_orientation_error)
+        return np.concatenate([e_p, e_r])
+
+    def compensation_torque(self, terms: ModelTerms) -> Array:
+        tau = np.zeros_like(terms.gravity)
+        if self.compensation.gravity:
+            tau += terms.gravity
+        if self.compensation.coriolis:
+            tau += terms.bias - terms.gravity
+        return tau
+
+    def step(self, terms: ModelTerms, T_target: Array, dt: float) -> Array:
+        """Torque (n,) N m for the target T_base_tcp (4, 4); advances the gain ramp by dt (s)."""
+        x = self.gains.advance(dt)
+        K, zeta, k_ns = x[:6], x[6], x[7]
+        J, Minv = terms.J, terms.Minv
+        JMinv = J @ Minv
+        Lambda = np.linalg.inv(JMinv @ J.T + self._reg)
+        if self.damping_model == "mass_aware":
+            D = 2.0 * zeta * np.sqrt(K * np.maximum(Lambda.diagonal(), 0.0))
+        else:
+            D = 2.0 * zeta * np.sqrt(K)
+        e = self.task_error(terms.T_base_tcp, T_target)
+        F = K * e - D * (J @ terms.dq)
+        tau_task = J.T @ F
+        tau0 = k_ns * (self.posture - terms.q) - 2.0 * math.sqrt(k_ns) * terms.dq
+        # N tau0 = tau0 - J^T Jbar^T tau0, Jbar^T = Lambda J M^-1 (M^-1 symmetric)
+        tau_ns = tau0 - J.T @ (Lambda @ (JMinv @ tau0))
+        lim = self.gains.requested.nullspace_torque_max
+        tau_ns = np.minimum(np.maximum(tau_ns, -lim), lim)
+        self.last = ImpedanceTerms(error=e, force=F, nullspace=tau_ns)
+        return tau_task + tau_ns + self.compensation_torque(terms)
+
+    def hold_torque(self, terms: ModelTerms, damping: float) -> Array:
+        """Joint damping plus compensation: the torque of the hold / damped-stop controller."""
+        return self.compensation_torque(terms) - damping * terms.dq
