@@ -1,0 +1,91 @@
+"""The sensor's calibration: strain-gauge counts <-> wrench in SI units.
+
+``wrench = S M (sg - bias)`` with M the (6, 6) calibration matrix read from the
+device (float32 elements), S = diag(f_F / cpf x3, f_T / cpt x3), where cpf/cpt are
+the counts per force/torque unit and f_F/f_T the unit factors to N and N m.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from drivers.can_ft.protocol import N_GAUGES, CountsPerUnit, UnitCodes
+from drivers.can_ft.units import FORCE_UNITS, TORQUE_UNITS, ForceUnit, TorqueUnit
+
+INT16_MIN, INT16_MAX = -0x8000, 0x7FFF
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """One calibration of the sensor: matrix M (6, 6) (rows Fx..Tz, columns sg0..sg5), counts, units."""
+
+    matrix: NDArray[np.float64]
+    counts: CountsPerUnit
+    units: UnitCodes
+
+    def __post_init__(self) -> None:
+        M = np.array(self.matrix, dtype=np.float64)
+        if M.shape != (N_GAUGES, N_GAUGES) or not np.all(np.isfinite(M)):
+            raise ValueError(f"calibration matrix must be a finite (6, 6) array, got shape {M.shape}")
+        # The device stores and sends float32: keep exactly what goes over the wire.
+        M = M.astype(np.float32).astype(np.float64)
+        M.setflags(write=False)
+        object.__setattr__(self, "matrix", M)
+
+    @property
+    def scale(self) -> NDArray[np.float64]:
+        """(6,) SI units per count of each row: N per count for Fx..Fz, N m per count for Tx..Tz."""
+        fF = FORCE_UNITS[self.units.force].factor / self.counts.force
+        fT = TORQUE_UNITS[self.units.torque].factor / self.counts.torque
+        return np.array([fF] * 3 + [fT] * 3)
+
+    @property
+    def gain(self) -> NDArray[np.float64]:
+        """(6, 6) G = S M: wrench (N, N m) per gauge count."""
+        return self.scale[:, None] * self.matrix
+
+    def wrench(self, gauges: ArrayLike, bias: ArrayLike | None = None) -> NDArray[np.float64]:
+        """(6,) [force N; torque N m] for gauges (6,) counts, minus a bias (6,) in counts."""
+        sg = np.asarray(gauges, dtype=np.float64)
+        if bias is not None:
+            sg = sg - np.asarray(bias, dtype=np.float64)
+        return self.gain @ sg
+
+    def gauges(self, wrench: ArrayLike) -> NDArray[np.float64]:
+        """(6,) un-rounded gauge counts that read as ``wrench`` (6,) in N, N m (the device side)."""
+        w = np.asarray(wrench, dtype=np.float64)
+        if w.shape != (N_GAUGES,):
+            raise ValueError(f"wrench must have shape (6,), got {w.shape}")
+        return np.linalg.solve(self.gain, w)
+
+    def resolution(self) -> NDArray[np.float64]:
+        """(6,) worst-case wrench error (N, N m) from rounding each gauge to an integer count."""
+        return 0.5 * np.abs(self.gain).sum(axis=1)
+
+    def full_scale(self) -> NDArray[np.float64]:
+        """(6,) largest |wrench| per axis (N, N m) that never saturates a gauge when applied alone."""
+        Ginv = np.linalg.inv(self.gain)
+        return INT16_MAX / np.abs(Ginv).max(axis=0)
+
+
+def default_calibration(force_unit: ForceUnit = ForceUnit.N, torque_unit: TorqueUnit = TorqueUnit.N_M,
+                        counts_per_force: int = 1_000_000, counts_per_torque: int = 1_000_000) -> Calibration:
+    """A non-trivial, well-conditioned calibration for the emulator, in any units.
+
+    In SI it reads 1 mN per count on the force rows and 0.2 mN m per count on the
+    torque rows, with fixed cross-coupling, so rounding a gauge to a whole count
+    costs at most about 0.7 mN / 0.14 mN m (under the 1e-3 accuracy the driver tests
+    require) and the range is about +-32 N / +-6.5 N m. Pass another matrix to the
+    emulator for a wider range.
+    """
+    i, j = np.meshgrid(np.arange(N_GAUGES), np.arange(N_GAUGES), indexing="ij")
+    coupling = np.where(i == j, 1.0, 0.08 * np.sin(1.7 * i + 2.3 * j + 0.5))
+    G_si = np.diag([1e-3] * 3 + [2e-4] * 3) @ coupling  # SI per count
+    units = UnitCodes(force_unit, torque_unit)
+    counts = CountsPerUnit(counts_per_force, counts_per_torque)
+    to_device = np.array([counts_per_force / FORCE_UNITS[force_unit].factor] * 3
+                         + [counts_per_torque / TORQUE_UNITS[torque_unit].factor] * 3)
+    return Calibration(to_device[:, None] * G_si, counts, units)
