@@ -28,7 +28,7 @@ from drivers.mujoco.config import MujocoArmConfig
 from drivers.mujoco.sim import MujocoSimulation, SimClock, acquire, release
 from lag_hw.clock import Clock
 from lag_hw.errors import ConfigurationError, DeviceNotConnectedError, InvalidCommandError
-from lag_hw.geometry import invert, make_transform
+from lag_hw.geometry import invert
 from lag_hw.interfaces import Arm, ArmDescription
 from lag_hw.types import ArmState, JointState, Pose
 
@@ -158,10 +158,15 @@ class MujocoArm(Arm):
             q = d.qpos[ix.qpos].copy()
             dq = d.qvel[ix.dof].copy()
             tau = d.ctrl[ix.actuators] * ix.gear
-            T_world_tcp = make_transform(d.site_xmat[ix.tcp_site].reshape(3, 3), d.site_xpos[ix.tcp_site])
-            T_world_base = make_transform(d.xmat[ix.base_body].reshape(3, 3), d.xpos[ix.base_body])
+            R_world_tcp = d.site_xmat[ix.tcp_site].reshape(3, 3).copy()
+            p_world_tcp = d.site_xpos[ix.tcp_site].copy()
+            R_world_base = d.xmat[ix.base_body].reshape(3, 3).copy()
+            p_world_base = d.xpos[ix.base_body].copy()
             t = sim.time
-        return ArmState(t=t, joints=JointState(q, dq, tau), tcp=Pose.from_matrix(invert(T_world_base) @ T_world_tcp))
+        # T_base_tcp = T_world_base^-1 T_world_tcp
+        R_bw = R_world_base.T
+        tcp = Pose(R_bw @ (p_world_tcp - p_world_base), R_bw @ R_world_tcp)
+        return ArmState(t=t, joints=JointState(q, dq, tau), tcp=tcp)
 
     def _apply_torque(self, tau: NDArray[np.float64]) -> None:
         sim, ix = self.sim, self._ix

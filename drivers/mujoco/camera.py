@@ -73,6 +73,11 @@ class MujocoCamera(RGBDCamera):
         """Minimum simulation time (s) between two frames, 1 / fps."""
         return 1.0 / self.config.fps
 
+    def frame_due(self) -> bool:
+        """True when the next read renders a new frame (simulation time advanced by >= 1/fps, or none yet)."""
+        sim, last = self._sim, self._last_t
+        return sim is not None and (last is None or sim.time - last >= self.period - 1e-9)
+
     def _connect(self) -> None:
         cfg = self.config
         sim = acquire(cfg, f"camera ({self.name})")
@@ -110,7 +115,7 @@ class MujocoCamera(RGBDCamera):
                 return
             with sim.lock:
                 t = sim.time
-                if self._last_t is not None and t - self._last_t < self.period - 1e-9:
+                if not self.frame_due():
                     return
                 state = SimState.capture(sim.data)
             view = renderer.render(state, self._cam, self._base, self.config.max_depth)

@@ -13,7 +13,7 @@
 
   Cameras (MuJoCo convention: looking down -z, y up; the camera driver converts
   to the optical convention x right, y down, z forward):
-    scene_camera  in front of the robot, looking back at the workspace.
+    scene_camera  front-left of the robot, looking down at the workspace.
     wrist_camera  on the arm (panda.xml).
 -->
 <mujoco model="lag_hw_scene">
@@ -68,7 +68,7 @@
       <geom name="box_geom" type="box" size="0.03 0.03 0.03" rgba="0.2 0.45 0.8 1" class="env"/>
     </body>
 
-    <!-- 1.6 m in front of the base, 1.1 m up, looking at (0.3, 0, 0.35) -->
-    <camera name="scene_camera" pos="1.6 0 1.1" xyaxes="0 1 0 -0.5 0 0.866" fovy="58"/>
+    <!-- front-left of the robot, 1 m up, looking at (0.3, 0, 0.3) -->
+    <camera name="scene_camera" pos="1.3 1.0 1.0" xyaxes="-1 1 0 -0.7 -0.7 2" fovy="58"/>
   </worldbody>
 </mujoco>
