@@ -1,7 +1,8 @@
 """Torque QP: the torques closest to the impedance torques that respect the limits.
 
 Variables x = [tau (n); s (n)], s a slack on the joint-velocity rows (so the problem is
-always feasible; a large weight keeps it zero whenever the limits allow):
+always feasible; a large weight keeps it zero whenever the limits allow). Each velocity
+row i is scaled by 1 / (M^-1_ii dt), so its slack is in N m like the torques:
 
     min  (tau - tau_d)^T W (tau - tau_d) + w_s |s|^2
     s.t. max(-tau_max, tau_prev - r)  <=  tau  <=  min(tau_max, tau_prev + r)     (torque + rate)
@@ -86,21 +87,22 @@ class TorqueQP:
         """
         n, dt = self.n, self.dt
         fallback = np.minimum(np.maximum(tau_d, lo), hi)
+        v_hi = np.minimum(self.dq_max, (self.q_max - q) / self.horizon)
+        v_lo = np.minimum(np.maximum(-self.dq_max, (self.q_min - q) / self.horizon), v_hi)
+        Bdt = Minv * dt
+        dq_next = dq + Bdt @ (fallback - b)
+        if (dq_next <= v_hi).all() and (dq_next >= v_lo).all():
+            self.stats.fast_path += 1
+            return fallback, True
+        self.stats.solves += 1
         try:
-            v_hi = np.minimum(self.dq_max, (self.q_max - q) / self.horizon)
-            v_lo = np.maximum(-self.dq_max, (self.q_min - q) / self.horizon)
-            v_lo = np.minimum(v_lo, v_hi)
-            Bdt = Minv * dt
-            dq_next = dq + Bdt @ (fallback - b)
-            if (dq_next <= v_hi).all() and (dq_next >= v_lo).all():
-                self.stats.fast_path += 1
-                return fallback, True
-            self.stats.solves += 1
+            # Rows scaled by c_i = 1 / (M^-1_ii dt): slack in N m, comparable with the torque cost.
+            c = 1.0 / Bdt.diagonal()
             offset = -dq + Bdt @ b
-            l = np.concatenate([lo, v_lo + offset])
-            u = np.concatenate([np.maximum(hi, lo), v_hi + offset])
+            l = np.concatenate([lo, c * (v_lo + offset)])
+            u = np.concatenate([np.maximum(hi, lo), c * (v_hi + offset)])
             l = np.minimum(l, u)
-            self._dense_A[n:, :n] = Bdt
+            self._dense_A[n:, :n] = c[:, None] * Bdt
             Ax = self._dense_A[self._A_rows, self._A_cols]
             qvec = np.concatenate([-self.w * tau_d, np.zeros(n)])
             if not np.isfinite(Ax.sum() + qvec.sum() + l.sum() + u.sum()):
@@ -114,7 +116,17 @@ class TorqueQP:
                 raise RuntimeError(status)
         except (RuntimeError, FloatingPointError, ValueError):
             self.stats.fallbacks += 1
+            fallback = self._brake(fallback, lo, hi, dq_next, v_lo, v_hi)
             self._solver.warm_start(x=np.concatenate([fallback, np.zeros(n)]), y=np.zeros(2 * n))
             return fallback, False
         # OSQP meets the box to its tolerance only: the caller clips again.
         return np.minimum(np.maximum(tau, lo), hi), True
+
+    @staticmethod
+    def _brake(tau: Array, lo: Array, hi: Array, dq_next: Array, v_lo: Array, v_hi: Array) -> Array:
+        """Fallback torque: the clipped impedance torque, with every joint predicted to leave its
+        velocity bound pushed to the braking side of its torque box."""
+        if not np.all(np.isfinite(dq_next)):
+            return tau
+        out = np.where(dq_next > v_hi, lo, tau)
+        return np.where(dq_next < v_lo, hi, out)
