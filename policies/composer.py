@@ -155,4 +155,6 @@ class LagComposer:
                    torch.zeros(1, cond_dim, dtype=self.dtype))
         with torch.no_grad(), warnings.catch_warnings():
             warnings.simplefilter("ignore", torch.jit.TracerWarning)  # the horizon padding is fixed per policy
+            # torch 2.13 marks TorchScript deprecated; torch.compile costs ~35 s of compile for a smaller gain here
+            warnings.simplefilter("ignore", DeprecationWarning)
             return torch.jit.freeze(torch.jit.trace(unet.eval(), example))

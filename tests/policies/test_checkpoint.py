@@ -1,0 +1,89 @@
+import json
+
+import pytest
+import torch
+
+from lag_hw.errors import ConfigurationError
+from policies.checkpoint import CheckpointConfig, load_checkpoint, read_config, save_checkpoint
+from policies.diffusion import NoiseSchedule
+from policies.nets.force import ForcePolicy, ForcePolicyConfig
+from policies.nets.unet1d import UNetConfig
+from policies.nets.vision import VisionPolicy, VisionPolicyConfig
+from policies.normalization import ActionNormalization, ForceNormalization
+
+SMALL_FORCE = ForcePolicyConfig(unet=UNetConfig(down_dims=(16, 32), step_embed_dim=16))
+
+
+def _save(tmp_path, cfg=SMALL_FORCE):
+    torch.manual_seed(0)
+    model = ForcePolicy(cfg) if cfg.kind == "force" else VisionPolicy(cfg)
+    ck = CheckpointConfig(policy=cfg, action_normalization=ActionNormalization(position_scale=7.0),
+                          force_normalization=ForceNormalization())
+    return model.eval(), save_checkpoint(tmp_path / "ck", model, ck), ck
+
+
+def test_round_trip_restores_weights_and_statistics(tmp_path):
+    model, path, ck = _save(tmp_path)
+    loaded, cfg = load_checkpoint(path, expect_policy=SMALL_FORCE, expect_schedule=NoiseSchedule())
+    assert cfg == ck and cfg.action_normalization.position_scale == 7.0
+    x, c = torch.randn(1, 50, 10), torch.randn(1, 100, 6)
+    with torch.inference_mode():
+        assert torch.equal(loaded(x, 3, loaded.encode(c)), model(x, 3, model.encode(c)))
+    assert sorted(p.name for p in path.iterdir()) == ["config.json", "model.safetensors"]
+
+
+def test_vision_checkpoint_round_trip(tmp_path):
+    cfg = VisionPolicyConfig(unet=UNetConfig(down_dims=(16, 32), step_embed_dim=16))
+    model, path, _ = _save(tmp_path, cfg)
+    loaded, read = load_checkpoint(path)
+    assert isinstance(loaded, VisionPolicy) and read.policy == cfg
+    pts = torch.randn(1, 64, 6)
+    with torch.inference_mode():
+        assert torch.equal(loaded.encode(pts), model.encode(pts))
+
+
+def test_other_architecture_is_refused_naming_the_field(tmp_path):
+    _, path, _ = _save(tmp_path)
+    with pytest.raises(ConfigurationError, match=r"policy\.unet\.down_dims: \[16, 32\] != \[32, 64\]"):
+        load_checkpoint(path, expect_policy=ForcePolicyConfig())
+
+
+def test_other_schedule_is_refused_naming_the_field(tmp_path):
+    _, path, _ = _save(tmp_path)
+    with pytest.raises(ConfigurationError, match=r"schedule\.num_inference_steps: 10 != 20"):
+        load_checkpoint(path, expect_schedule=NoiseSchedule(num_inference_steps=20))
+
+
+def test_weights_that_do_not_fit_the_config_are_refused(tmp_path):
+    _, path, _ = _save(tmp_path)
+    data = json.loads((path / "config.json").read_text())
+    data["policy"]["encoder_hidden"] = 128
+    (path / "config.json").write_text(json.dumps(data))
+    with pytest.raises(ConfigurationError, match="shape mismatches"):
+        load_checkpoint(path)
+
+
+def test_a_pickle_is_never_loaded(tmp_path):
+    _, path, _ = _save(tmp_path)
+
+    class Boom:
+        def __reduce__(self):
+            return (exec, ("raise SystemExit('unpickled!')",))
+
+    torch.save({"x": Boom()}, path / "model.safetensors")  # a pickle where the weights should be
+    with pytest.raises(ConfigurationError, match="safetensors"):
+        load_checkpoint(path)
+
+
+def test_bad_config_files(tmp_path):
+    _, path, _ = _save(tmp_path)
+    (path / "config.json").write_text(json.dumps({"format": "other/2"}))
+    with pytest.raises(ConfigurationError, match="unknown checkpoint format"):
+        read_config(path)
+    (path / "config.json").write_text(json.dumps({"format": "lag-hw-policy/1", "policy": {"kind": "force", "horizon": 0}}))
+    with pytest.raises(ConfigurationError, match="config.policy.force.horizon"):
+        read_config(path)
+    with pytest.raises(ConfigurationError, match="does not exist"):
+        read_config(tmp_path / "nowhere")
+    with pytest.raises(ConfigurationError, match="differs from config.policy"):
+        save_checkpoint(tmp_path / "x", ForcePolicy(SMALL_FORCE), CheckpointConfig(policy=ForcePolicyConfig()))
