@@ -264,23 +264,23 @@ class AtiNetCanSensor(ForceTorqueSensor):
         if self._bus.state == can.BusState.ERROR:
             raise _BusOff(f"interface reports bus-off (BusState.ERROR) on {self._where()}")
 
-    def _recv(self, timeout: float) -> p.Response | None:
-        """One received frame, decoded; None on timeout or when the frame was discarded (counted)."""
+    def _recv(self, timeout: float) -> tuple[bool, p.Response | None]:
+        """(whether a frame came within ``timeout``, its decoded response or None if discarded and counted)."""
         assert self._bus is not None
         msg = self._bus.recv(timeout)
         if msg is None:
-            return None
+            return False, None
         if msg.is_error_frame:
             self._counters.add("error_frames")
             with self._state_lock:
                 self._error_frames_unreported += 1
                 self._pending_error = (f"{self.name}: {self._error_frames_unreported} CAN error frame(s) on "
                                        f"{self._where()} since the last read (bus wiring, termination, bitrate?)")
-            return None
+            return True, None
         if msg.is_remote_frame or msg.is_extended_id:
             self._counters.add("not_data")
-            return None
-        return classify(self.config.base_id, p.Frame(msg.arbitration_id, bytes(msg.data)), self._counters)
+            return True, None
+        return True, classify(self.config.base_id, p.Frame(msg.arbitration_id, bytes(msg.data)), self._counters)
 
     # --- connect handshake ----------------------------------------------------------------------------
 
@@ -316,7 +316,7 @@ class AtiNetCanSensor(ForceTorqueSensor):
             got: list = []
             deadline = time.monotonic() + self.config.timeout
             while len(got) < len(expect) and (remaining := deadline - time.monotonic()) > 0:
-                response = self._recv(remaining)
+                _, response = self._recv(remaining)
                 if response is None:
                     continue
                 if _is_part(response, expect, len(got)):
@@ -354,16 +354,16 @@ class AtiNetCanSensor(ForceTorqueSensor):
                 self._stop.wait(next_t - now)
 
     def _poll_once(self) -> None:
-        outstanding = 0
+        # Late readings (answers to earlier retries) already queued are published first, so the
+        # reading awaited below is the answer to this poll and no backlog builds up.
+        self._receive_readings(0)
         for attempt in range(self.config.retries + 1):
             if attempt:
                 self._counters.add("retries")
             self._assembler.new_request()
             self._send(self._sg_request)
             self._counters.add("requests")
-            outstanding += 1
-            outstanding -= self._receive_readings(outstanding)
-            if outstanding <= 0:
+            if self._receive_readings(1):
                 self._silent = False
                 return
             if self._stop.is_set():
@@ -373,20 +373,27 @@ class AtiNetCanSensor(ForceTorqueSensor):
         self._silent = True
 
     def _receive_readings(self, wanted: int) -> int:
-        """Receive until ``wanted`` readings completed or the poll timeout passed; returns how many completed."""
-        timeout = self.config.poll_timeout
+        """Publish readings until ``wanted`` completed or the poll timeout passed; returns how many completed.
+
+        ``wanted=0`` only takes what is already queued, without waiting.
+        """
+        timeout = self.config.poll_timeout if wanted else 0.0
         deadline = time.monotonic() + timeout
-        grace = True
+        grace = wanted > 0
         done = 0
-        while done < wanted:
+        while wanted == 0 or done < wanted:
             remaining = deadline - time.monotonic()
-            if remaining <= 0:
+            if remaining <= 0 and wanted:
                 if grace and self._assembler.half_received:
                     deadline += timeout  # frame 0x1 of a reading is in flight: give it one more timeout
                     grace = False
                     continue
                 break
-            response = self._recv(remaining)
+            received, response = self._recv(max(0.0, remaining))
+            if not received:
+                if wanted == 0:
+                    break
+                continue
             if response is None:
                 continue
             reading = self._assembler.feed(response)
