@@ -17,6 +17,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
+from lag_hw.errors import ConfigurationError
 from lag_hw.geometry import make_transform, so3_exp
 from policies.composer import LagComposer
 from policies.diffusion import NoiseSchedule
@@ -42,7 +43,7 @@ def bench_policy(args: argparse.Namespace) -> dict:
     device = str(getattr(args, "device", "cpu"))
     if device != "cpu":
         # The composer and its traces are CPU-only for now; say so rather than time something else.
-        return {"error": f"device {device!r} not supported by this bench yet; valid: cpu"}
+        raise ConfigurationError(f"bench policy: device {device!r} is not supported yet; valid choices: cpu")
     torch.set_num_threads(threads)
     torch.manual_seed(0)
     vision, force = VisionPolicy(), ForcePolicy()
