@@ -83,6 +83,13 @@ class OffscreenRenderer:
 
     # --- everything below runs in the render thread ----------------------------
     def _open(self) -> None:
+        from mujoco.rendering.classic import gl_context
+
+        wanted, chosen = os.environ.get("MUJOCO_GL", "").lower(), getattr(gl_context, "_MUJOCO_GL", None)
+        if chosen is not None and wanted != chosen:
+            raise ConfigurationError(
+                f"mujoco was imported before MUJOCO_GL={wanted!r} was set (it picked {chosen or 'the default'!r}); "
+                "import drivers.mujoco before mujoco, or export MUJOCO_GL=egl")
         self._renderer = mujoco.Renderer(self.model, height=self.height, width=self.width)
         self._data = mujoco.MjData(self.model)
 
@@ -123,18 +130,40 @@ class OffscreenRenderer:
             self._pool.shutdown(wait=True)
 
 
-def probe_rendering(width: int = 640, height: int = 480) -> str:
-    """Whether headless rendering works here: ``"ok (egl, 640x480 in 12 ms)"`` or ``"unavailable: <reason>"``."""
+def probe_rendering(width: int = 640, height: int = 480, timeout: float = 60.0) -> str:
+    """Whether headless rendering works here: ``"ok (egl, 640x480 rgb+depth in 12 ms)"`` or ``"unavailable: <reason>"``.
+
+    The probe runs in a fresh interpreter, so a GL driver that crashes cannot take
+    the caller down and the caller's own ``import mujoco`` order does not matter.
+    """
+    import subprocess
+    import sys
+
+    env = dict(os.environ)
+    env.setdefault("MUJOCO_GL", "egl")
+    code = f"from drivers.mujoco.render import _probe_here; print(_probe_here({int(width)}, {int(height)}))"
+    try:
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=timeout, env=env)
+    except subprocess.TimeoutExpired:
+        return f"unavailable: the rendering probe did not finish within {timeout:.0f} s"
+    lines = r.stdout.strip().splitlines()
+    if r.returncode != 0 or not lines:
+        err = (r.stderr.strip().splitlines() or [f"exit status {r.returncode}"])[-1]
+        return f"unavailable: {err}"
+    return lines[-1]
+
+
+def _probe_here(width: int, height: int) -> str:
     from drivers.mujoco import SCENE_XML
 
-    backend = os.environ.get("MUJOCO_GL", "")
+    backend = os.environ.get("MUJOCO_GL", "") or "default"
     try:
         model = mujoco.MjModel.from_xml_path(str(SCENE_XML))
         data = mujoco.MjData(model)
         mujoco.mj_forward(model, data)
         r = OffscreenRenderer(model, width, height)
         try:
-            r.render(SimState.capture(data), camera=0)  # first frame compiles shaders; time the second
+            r.render(SimState.capture(data), camera=0)  # the first frame compiles shaders; time the second
             t0 = time.perf_counter()
             r.render(SimState.capture(data), camera=0)
             ms = (time.perf_counter() - t0) * 1e3
@@ -142,4 +171,4 @@ def probe_rendering(width: int = 640, height: int = 480) -> str:
             r.close()
     except Exception as exc:  # noqa: BLE001 - the probe reports, it does not raise
         return f"unavailable: {type(exc).__name__}: {exc}".splitlines()[0]
-    return f"ok ({backend or 'default'}, {width}x{height} rgb+depth in {ms:.0f} ms)"
+    return f"ok ({backend}, {width}x{height} rgb+depth in {ms:.0f} ms)"

@@ -169,3 +169,32 @@ def test_scene_camera_of_the_shipped_scene_sees_the_table(sim_name):
         assert on_table.mean() > 0.2
         arm.step(50)
         assert cam.read().t == pytest.approx(0.05)
+
+
+def test_wrist_camera_looks_along_the_tool(sim_name):
+    with MujocoArm(MujocoArmConfig(sim=sim_name)) as arm, \
+            MujocoCamera(MujocoCameraConfig(sim=sim_name, camera="wrist_camera", width=32, height=24)) as cam:
+        f = cam.read()
+        tcp = arm.read_state().tcp
+        np.testing.assert_allclose(f.T_base_camera[:3, 2], tcp.rotation[:, 2], atol=1e-9)
+        # looking straight down at the table (z = 0): most pixels see it at the camera's height
+        assert np.median(f.depth[f.depth > 0]) == pytest.approx(f.T_base_camera[2, 3], abs=2e-3)
+
+
+def test_probe_rendering_reports_ok_with_egl():
+    from drivers.mujoco.render import probe_rendering
+
+    assert probe_rendering(64, 48).startswith("ok (egl, 64x48")
+
+
+def test_importing_mujoco_first_gives_a_clear_error_not_a_gl_crash():
+    import os
+    import subprocess
+    import sys
+
+    code = ("import mujoco\nfrom lag_hw import make_device\nfrom lag_hw.errors import ConfigurationError\n"
+            "try:\n    make_device('camera', 'mujoco', width=32, height=24).connect()\n"
+            "except ConfigurationError as e:\n    print('CONFIG', e)\n")
+    env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120, env=env)
+    assert "CONFIG mujoco was imported before MUJOCO_GL='egl' was set" in r.stdout, r.stdout + r.stderr
