@@ -72,18 +72,22 @@ class Calibration:
 
 
 def default_calibration(force_unit: ForceUnit = ForceUnit.N, torque_unit: TorqueUnit = TorqueUnit.N_M,
-                        counts_per_force: int = 1_000_000, counts_per_torque: int = 1_000_000) -> Calibration:
+                        counts_per_force: int = 1_000_000, counts_per_torque: int = 1_000_000,
+                        range_scale: float = 1.0) -> Calibration:
     """A non-trivial, well-conditioned calibration for the emulator, in any units.
 
     In SI it reads 1 mN per count on the force rows and 0.2 mN m per count on the
     torque rows, with fixed cross-coupling, so rounding a gauge to a whole count
     costs at most about 0.7 mN / 0.14 mN m (under the 1e-3 accuracy the driver tests
     require) and the range is about +-32 N / +-6.5 N m. Pass another matrix to the
-    emulator for a wider range.
+    emulator for a wider range, or ``range_scale`` (> 0), which multiplies both the
+    range and the rounding error.
     """
+    if not range_scale > 0:
+        raise ValueError(f"range_scale must be > 0, got {range_scale}")
     i, j = np.meshgrid(np.arange(N_GAUGES), np.arange(N_GAUGES), indexing="ij")
     coupling = np.where(i == j, 1.0, 0.08 * np.sin(1.7 * i + 2.3 * j + 0.5))
-    G_si = np.diag([1e-3] * 3 + [2e-4] * 3) @ coupling  # SI per count
+    G_si = range_scale * np.diag([1e-3] * 3 + [2e-4] * 3) @ coupling  # SI per count
     units = UnitCodes(force_unit, torque_unit)
     counts = CountsPerUnit(counts_per_force, counts_per_torque)
     to_device = np.array([counts_per_force / FORCE_UNITS[force_unit].factor] * 3

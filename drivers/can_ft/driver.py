@@ -346,11 +346,11 @@ class AtiNetCanSensor(ForceTorqueSensor):
                     return
                 next_t = time.monotonic()
                 continue
-            next_t += period
             now = time.monotonic()
-            if next_t < now - period:
-                next_t = now  # fell behind: skip the missed polls rather than burst to catch up
-            elif next_t > now:
+            # Late by up to one period: poll again at once. Later than that: the missed polls are
+            # skipped, never made up in a burst.
+            next_t = max(next_t + period, now - period)
+            if next_t > now:
                 self._stop.wait(next_t - now)
 
     def _poll_once(self) -> None:

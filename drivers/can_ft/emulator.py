@@ -31,7 +31,8 @@ from drivers.can_ft.calibration import INT16_MAX, INT16_MIN, Calibration, defaul
 from lag_hw.clock import Clock, MonotonicClock
 
 WrenchSource = Callable[[float], ArrayLike]
-#: called after each strain-gauge response: (index from 1, emulator time of the send in s, wrench (6,) sent)
+#: called as each well-formed strain-gauge reading goes on the bus, just before its frames are sent:
+#: (index from 1, emulator clock time of the send in s, wrench (6,) in N, N m it encodes)
 ResponseHook = Callable[[int, float, NDArray[np.float64]], None]
 
 DEFAULT_DIAGNOSTICS: dict[p.DiagnosticChannel, int] = {
@@ -358,9 +359,6 @@ class AtiNetCanEmulator:
         frames = [b, a] if swap else [a, b]
         if unknown:
             frames.insert(0, p.Frame(p.arbitration_id(base, 0xA), bytes(8)))
-        for frame in frames:
-            self._send(frame)
-        t_sent = self.clock.now()
         corrupted = truncate or wrong_dlc or swap
         with self._lock:
             self._counts.add("corrupted_sent" if corrupted else "readings_sent")
@@ -368,7 +366,9 @@ class AtiNetCanEmulator:
                 self._counts.add("saturated_readings")
             index = self._counts.values["readings_sent"]
         if self._on_reading is not None and not corrupted:
-            self._on_reading(index, t_sent, wrench)
+            self._on_reading(index, self.clock.now(), wrench)
+        for frame in frames:
+            self._send(frame)
 
     def _send(self, frame: p.Frame) -> None:
         msg = can.Message(arbitration_id=frame.arbitration_id, is_extended_id=False, data=frame.data)

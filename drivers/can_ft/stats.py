@@ -2,8 +2,7 @@
 
 from __future__ import annotations
 
-import threading
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 
 
 @dataclass(frozen=True)
@@ -57,28 +56,27 @@ class AtiNetCanStats:
     dropped: DroppedFrames = DroppedFrames()
 
 
-_DROP_NAMES = {f.name for f in fields(DroppedFrames)}
+_DROP_NAMES = tuple(f.name for f in fields(DroppedFrames))
+_STAT_NAMES = tuple(f.name for f in fields(AtiNetCanStats) if f.name != "dropped")
 
 
 class Counters:
-    """Thread-safe counters behind :class:`AtiNetCanStats`; ``add("wrong_dlc")`` counts a dropped frame."""
+    """The counters behind :class:`AtiNetCanStats`; ``add("wrong_dlc")`` counts a dropped frame.
+
+    One writer at a time (the connecting thread, then the polling thread), any number
+    of readers: plain integer updates, so counting costs well under a microsecond.
+    """
 
     def __init__(self) -> None:
-        self._lock = threading.Lock()
-        self._stats = AtiNetCanStats()
+        self._n: dict[str, int] = dict.fromkeys(_DROP_NAMES + _STAT_NAMES, 0)
 
     def add(self, name: str, n: int = 1) -> None:
-        with self._lock:
-            if name in _DROP_NAMES:
-                d = self._stats.dropped
-                self._stats = replace(self._stats, dropped=replace(d, **{name: getattr(d, name) + n}))
-            else:
-                self._stats = replace(self._stats, **{name: getattr(self._stats, name) + n})
+        self._n[name] += n
 
     def snapshot(self) -> AtiNetCanStats:
-        with self._lock:
-            return self._stats
+        n = dict(self._n)
+        return AtiNetCanStats(**{k: n[k] for k in _STAT_NAMES},
+                              dropped=DroppedFrames(**{k: n[k] for k in _DROP_NAMES}))
 
     def reset(self) -> None:
-        with self._lock:
-            self._stats = AtiNetCanStats()
+        self._n = dict.fromkeys(self._n, 0)
