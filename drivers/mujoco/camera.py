@@ -20,7 +20,6 @@ import math
 import threading
 from typing import ClassVar
 
-import numpy as np
 
 from drivers.mujoco.config import MujocoCameraConfig
 from drivers.mujoco.render import OffscreenRenderer, SimState

@@ -11,7 +11,6 @@ the loop is paced to the wall clock, otherwise it runs as fast as it can.
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
