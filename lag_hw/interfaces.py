@@ -222,7 +222,10 @@ class Arm(Device):
         InvalidCommandError and nothing is applied.
         """
         self._require_connected()
-        a = np.asarray(tau, dtype=np.float64)
+        try:
+            a = np.asarray(tau, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise InvalidCommandError(f"torque command must be {self.dof} numbers, got {tau!r}; nothing applied") from None
         if a.shape != (self.dof,):
             raise InvalidCommandError(f"torque command must have shape ({self.dof},), got {a.shape}; nothing applied")
         if not np.all(np.isfinite(a)):

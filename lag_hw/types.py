@@ -13,18 +13,34 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lag_hw.geometry import is_rotation, make_transform, matrix_to_quat
+from lag_hw.geometry import make_transform, matrix_to_quat
+
+
+_I3 = np.eye(3)
 
 
 def _frozen(x: ArrayLike, shape: tuple[int | None, ...], name: str, dtype: type = np.float64) -> NDArray:
-    a = np.array(x, dtype=dtype, copy=True)
-    if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
-        want = "(" + ", ".join("N" if s is None else str(s) for s in shape) + ")"
-        raise ValueError(f"{name} must have shape {want}, got {a.shape}")
-    if np.issubdtype(a.dtype, np.floating) and dtype is not np.float32 and not np.all(np.isfinite(a)):
+    """A read-only copy of x with the given shape (None = any length); float64 must be finite.
+
+    Kept cheap on purpose: samples are built at 1 kHz inside the control loop.
+    """
+    a = np.array(x, dtype=dtype)
+    s = a.shape
+    if s != shape and (len(s) != len(shape) or any(w is not None and w != n for w, n in zip(shape, s))):
+        want = "(" + ", ".join("N" if w is None else str(w) for w in shape) + ")"
+        raise ValueError(f"{name} must have shape {want}, got {s}")
+    if dtype is np.float64 and not np.isfinite(a).all():
         raise ValueError(f"{name} contains NaN or Inf")
-    a.setflags(write=False)
+    a.flags.writeable = False
     return a
+
+
+def _is_rotation_fast(R: NDArray[np.float64], atol: float) -> bool:
+    """R^T R = I and det R = +1 within atol, for a finite (3, 3) float64 array (no allclose/det overhead)."""
+    if float(np.abs(R.T @ R - _I3).max()) > atol:
+        return False
+    (a, b, c), (d, e, f), (g, h, i) = R.tolist()
+    return abs(a * (e * i - f * h) - b * (d * i - f * g) + c * (d * h - e * g) - 1.0) < atol
 
 
 @dataclass(frozen=True)
@@ -37,7 +53,7 @@ class Pose:
     def __post_init__(self) -> None:
         object.__setattr__(self, "position", _frozen(self.position, (3,), "position"))
         R = _frozen(self.rotation, (3, 3), "rotation")
-        if not is_rotation(R, atol=1e-5):
+        if not _is_rotation_fast(R, 1e-5):
             raise ValueError("rotation is not orthonormal with det +1")
         object.__setattr__(self, "rotation", R)
 
