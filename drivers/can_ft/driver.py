@@ -14,8 +14,9 @@ Faults: a non-zero status word gives an invalid sample (``read`` raises
 SensorFaultError with the named flags); corrupt or foreign frames are discarded and
 counted (:attr:`AtiNetCanSensor.stats`); missing answers are retried, then ``read``
 raises DeviceTimeoutError and ``read_latest`` StaleDataError (nothing is published);
-CAN error frames and bus-off raise BusError on the next read, and bus-off reopens the
-bus at most ``max_reconnects`` times before the error latches until close/connect.
+CAN error frames and bus-off raise BusError on the next read; bus-off (or error frames
+with no answer to a whole poll) reopens the bus at most ``max_reconnects`` times before
+the error latches until close/connect.
 """
 
 from __future__ import annotations
@@ -41,6 +42,7 @@ from lag_hw.errors import (
     DeviceError,
     DeviceNotConnectedError,
     DeviceTimeoutError,
+    InvalidCommandError,
     SensorFaultError,
 )
 from lag_hw.interfaces import DriverConfig, ForceTorqueSensor
@@ -85,7 +87,7 @@ class SensorInfo:
 
 
 class _BusOff(Exception):
-    """The interface reports bus-off (BusState.ERROR)."""
+    """The bus is unusable: the interface reports bus-off, or only error frames come back."""
 
 
 class AtiNetCanSensor(ForceTorqueSensor):
@@ -171,7 +173,7 @@ class AtiNetCanSensor(ForceTorqueSensor):
         """
         self._require_connected()
         if n < 1:
-            raise ValueError("tare needs n >= 1 readings")
+            raise InvalidCommandError(f"tare needs n >= 1 readings, got {n}")
         timeout = 5 * n / self.config.rate_hz + 1.0 if timeout is None else timeout
         collector = _TareCollector(n)
         self._tare = collector
@@ -357,6 +359,7 @@ class AtiNetCanSensor(ForceTorqueSensor):
         # Late readings (answers to earlier retries) already queued are published first, so the
         # reading awaited below is the answer to this poll and no backlog builds up.
         self._receive_readings(0)
+        error_frames_before = self._counters.get("error_frames")
         for attempt in range(self.config.retries + 1):
             if attempt:
                 self._counters.add("retries")
@@ -371,6 +374,10 @@ class AtiNetCanSensor(ForceTorqueSensor):
         self._assembler.new_request()
         self._counters.add("missed_polls")
         self._silent = True
+        errors = self._counters.get("error_frames") - error_frames_before
+        if errors:
+            # error frames and no answer at all: the bus itself is broken, not just one frame
+            raise _BusOff(f"{errors} CAN error frame(s) and no answer to {self.config.retries + 1} polls")
 
     def _receive_readings(self, wanted: int) -> int:
         """Publish readings until ``wanted`` completed or the poll timeout passed; returns how many completed.

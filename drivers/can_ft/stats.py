@@ -73,6 +73,9 @@ class Counters:
     def add(self, name: str, n: int = 1) -> None:
         self._n[name] += n
 
+    def get(self, name: str) -> int:
+        return self._n[name]
+
     def snapshot(self) -> AtiNetCanStats:
         n = dict(self._n)
         return AtiNetCanStats(**{k: n[k] for k in _STAT_NAMES},

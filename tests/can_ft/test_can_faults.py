@@ -213,6 +213,30 @@ def test_error_frames_raise_bus_error_once_and_polling_continues(rig):
     log.assert_all_equal(W)
 
 
+def test_error_frames_without_any_answer_reopen_the_bus(rig):
+    emu, s, log = rig(max_reconnects=3)
+    emu.go_silent()
+    wait_until(lambda: s.stats.missed_polls >= 1, what="a missed poll")
+
+    def storm():
+        emu.send_error_frames(1)
+        return s.stats.reconnects >= 1
+
+    wait_until(storm, what="a reconnect after an error-frame storm")
+    emu.resume()
+    bus_errors_reported = 0
+    for _ in range(5):
+        try:
+            sample = s.read()
+            break
+        except BusError:
+            bus_errors_reported += 1
+    assert bus_errors_reported >= 1 and sample.valid
+    assert 1 <= s.stats.reconnects <= 3
+    samples_resume(s)
+    log.assert_all_equal(W)
+
+
 def test_transient_bus_off_raises_bus_error_then_reconnects(rig, channel):
     emu, s, log = rig(interface=FAULTY_BUS)
     bus_off.trip_state(channel, times=1)
