@@ -7,7 +7,6 @@ Modules:
     arm         MujocoArm (torque-controlled arm)
     ft          MujocoForceTorque (six-axis F/T at the tool flange)
     camera      MujocoCamera (offscreen RGB-D) with render (the GL thread)
-    pointcloud  depth_to_points (no MuJoCo import)
     demo        the scripted hold-and-move demo behind ``lag-hw run --backend mujoco``
     bench       ``lag-hw bench sim``
 

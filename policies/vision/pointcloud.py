@@ -1,6 +1,6 @@
 """RGB-D -> fixed-size point cloud for the vision policy (numpy only, no driver imports).
 
-Pipeline: back-project depth (pinhole, optical frame x right / y down / z forward) ->
+Pipeline: back-project depth (:mod:`lag_hw.pointcloud`, pinhole, optical frame) ->
 base frame via ``T_base_camera`` -> workspace crop (axis-aligned box in the base
 frame, m) -> voxel downsample (one point per voxel) -> random choice of exactly
 ``num_points`` -> expressed in the TCP frame at the query time (the frame the
@@ -15,7 +15,8 @@ from pydantic import BaseModel, Field, model_validator
 
 from lag_hw.errors import LagHwError
 from lag_hw.geometry import invert, transform_points
-from lag_hw.types import CameraIntrinsics, RGBDFrame
+from lag_hw.pointcloud import colored_points
+from lag_hw.types import RGBDFrame
 
 
 class EmptyPointCloudError(LagHwError, ValueError):
@@ -38,19 +39,6 @@ class PointCloudConfig(BaseModel):
             raise ValueError(f"workspace_upper {self.workspace_upper} must exceed workspace_lower "
                              f"{self.workspace_lower} on every axis")
         return self
-
-
-def depth_to_points(depth: ArrayLike, intrinsics: CameraIntrinsics, T_base_camera: ArrayLike,
-                    rgb: ArrayLike | None = None) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Depth (H, W) m along the optical axis (0/NaN = no return) -> points (M, 3) in the base frame, colors (M, 3) in [0, 1]."""
-    d = np.asarray(depth, dtype=np.float64)
-    if d.shape != (intrinsics.height, intrinsics.width):
-        raise ValueError(f"depth must have shape ({intrinsics.height}, {intrinsics.width}), got {d.shape}")
-    v, u = np.nonzero(np.isfinite(d) & (d > 0))
-    z = d[v, u]
-    P_cam = np.stack([(u - intrinsics.cx) * z / intrinsics.fx, (v - intrinsics.cy) * z / intrinsics.fy, z], axis=-1)
-    colors = np.zeros_like(P_cam) if rgb is None else np.asarray(rgb)[v, u].astype(np.float64) / 255.0
-    return transform_points(T_base_camera, P_cam), colors
 
 
 def crop_workspace(points: NDArray, colors: NDArray, lower: ArrayLike, upper: ArrayLike) -> tuple[NDArray, NDArray]:
@@ -80,7 +68,8 @@ def sample_fixed(points: NDArray, colors: NDArray, n: int, rng: np.random.Genera
 def frame_to_cloud(frame: RGBDFrame, T_base_tcp: ArrayLike, config: PointCloudConfig,
                    rng: np.random.Generator) -> NDArray[np.float32]:
     """An RGBDFrame and the TCP pose at the query -> (num_points, 6) float32 [xyz in the TCP frame, rgb]."""
-    P, C = depth_to_points(frame.depth, frame.intrinsics, frame.T_base_camera, frame.rgb)
+    P, rgb = colored_points(frame, frame="base")
+    C = rgb.astype(np.float64) / 255.0
     P, C = crop_workspace(P, C, config.workspace_lower, config.workspace_upper)
     P, C = voxel_downsample(P, C, config.voxel_size)
     P, C = sample_fixed(P, C, config.num_points, rng)

@@ -10,7 +10,7 @@ import pytest
 from drivers.mujoco.arm import MujocoArm
 from drivers.mujoco.camera import MujocoCamera, intrinsics_from_fovy
 from drivers.mujoco.config import MujocoArmConfig, MujocoCameraConfig
-from drivers.mujoco.pointcloud import colored_points, depth_to_points
+from lag_hw.pointcloud import colored_points, depth_to_points
 from lag_hw.errors import ConfigurationError, DeviceNotConnectedError, DeviceTimeoutError
 from lag_hw.geometry import invert, transform_points
 

@@ -8,26 +8,12 @@ from policies.vision.pointcloud import (
     EmptyPointCloudError,
     PointCloudConfig,
     crop_workspace,
-    depth_to_points,
     frame_to_cloud,
     sample_fixed,
     voxel_downsample,
 )
 
 K = CameraIntrinsics(fx=100.0, fy=100.0, cx=31.5, cy=23.5, width=64, height=48)
-
-
-def test_back_projection_of_a_plane():
-    depth = np.full((48, 64), 2.0, dtype=np.float32)
-    depth[0, 0] = 0.0  # no return
-    depth[1, 1] = np.nan
-    T = make_transform(so3_exp([0.3, 0.1, -0.2]), [0.1, 0.2, 1.0])
-    P, C = depth_to_points(depth, K, T)
-    assert P.shape == (48 * 64 - 2, 3) and np.all(C == 0)
-    P_cam = transform_points(invert(T), P)
-    assert np.allclose(P_cam[:, 2], 2.0)
-    # pixel (u=63, v=47) lies at x = (63 - 31.5) * 2 / 100
-    assert np.isclose(P_cam[:, 0].max(), 31.5 * 2 / 100) and np.isclose(P_cam[:, 1].min(), -23.5 * 2 / 100)
 
 
 def test_crop_voxel_and_fixed_size(rng):

@@ -1,4 +1,4 @@
-"""Back-project an RGB-D frame to a point cloud (numpy only; works for any RGBDFrame)."""
+"""Back-project an RGB-D frame to a point cloud (numpy only; one implementation for every camera and layer)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ def _pixels(rgbd: RGBDFrame, stride: int) -> tuple[NDArray, NDArray, NDArray]:
         raise ConfigurationError(f"stride must be >= 1, got {stride}")
     v, u = np.mgrid[0:rgbd.intrinsics.height:stride, 0:rgbd.intrinsics.width:stride]
     z = rgbd.depth[v, u].astype(np.float64)
-    keep = z > 0
+    keep = np.isfinite(z) & (z > 0)
     return u[keep], v[keep], z[keep]
 
 
@@ -34,7 +34,7 @@ def _to_points(rgbd: RGBDFrame, u: NDArray, v: NDArray, z: NDArray, frame: Point
 
 
 def depth_to_points(rgbd: RGBDFrame, frame: PointFrame = "camera", stride: int = 1) -> NDArray[np.float64]:
-    """Points (N, 3) in m of every pixel with depth > 0 (every ``stride``-th row and column).
+    """Points (N, 3) in m of every pixel with a finite depth > 0 (every ``stride``-th row and column).
 
     Pinhole model with pixel (u, v) = (column, row) index, centre of pixel at the
     integer index: X = (u - cx) / fx Z, Y = (v - cy) / fy Z. ``frame="camera"``:
