@@ -5,6 +5,11 @@ sg5) from the sensor's base id. A frame that cannot belong to a reading is
 discarded and counted by reason; no frame is ever paired with one from another
 request: the driver calls :meth:`ReadingAssembler.new_request` before each request,
 which discards a half-received reading.
+
+A real sensor sends 0x0 before 0x1 (one node, in order, and 0x0 also wins
+arbitration). The protocol has no sequence number, so two readings that both
+arrive swapped *and* late (after the next request went out) could still pair
+across readings; the emulator can inject each fault alone, and each alone is safe.
 """
 
 from __future__ import annotations

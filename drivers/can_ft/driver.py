@@ -22,6 +22,7 @@ the error latches until close/connect.
 from __future__ import annotations
 
 import importlib
+import logging
 import threading
 import time
 from collections.abc import Callable
@@ -49,6 +50,7 @@ from lag_hw.interfaces import DriverConfig, ForceTorqueSensor
 from lag_hw.types import WrenchSample
 
 SampleListener = Callable[[WrenchSample], None]
+_log = logging.getLogger(__name__)
 
 
 class AtiNetCanConfig(DriverConfig):
@@ -116,6 +118,7 @@ class AtiNetCanSensor(ForceTorqueSensor):
         self._pending_error: str | None = None
         self._error_frames_unreported = 0
         self._latched: str | None = None
+        self._latched_type: type[DeviceError] = BusError
         self._sg_request = p.encode_request(self.config.base_id, p.ReadStrainGauges())
 
     # --- public ---------------------------------------------------------------------------------------
@@ -204,6 +207,7 @@ class AtiNetCanSensor(ForceTorqueSensor):
         self._pending_error = None
         self._error_frames_unreported = 0
         self._latched = None
+        self._latched_type = BusError
         self._bus = self._open_bus()
         try:
             self._info = self._handshake()
@@ -225,7 +229,7 @@ class AtiNetCanSensor(ForceTorqueSensor):
     def _before_read(self) -> None:
         with self._state_lock:
             if self._latched is not None:
-                raise BusError(self._latched)
+                raise self._latched_type(self._latched)
             if self._pending_error is not None:
                 message, self._pending_error = self._pending_error, None
                 self._error_frames_unreported = 0
@@ -348,6 +352,14 @@ class AtiNetCanSensor(ForceTorqueSensor):
                     return
                 next_t = time.monotonic()
                 continue
+            except Exception as exc:  # a bug must not leave readers waiting for samples that never come
+                _log.exception("polling thread of %s failed", self.name)
+                with self._state_lock:
+                    self._latched_type = DeviceError
+                    self._latched = (f"{self.name}: polling stopped by an internal error: {exc!r} "
+                                     f"(close() and connect() to restart)")
+                self._silent = True
+                return
             now = time.monotonic()
             # Late by up to one period: poll again at once. Later than that: the missed polls are
             # skipped, never made up in a burst.
@@ -425,7 +437,10 @@ class AtiNetCanSensor(ForceTorqueSensor):
         self._publish(sample)
         self._counters.add("samples")
         for listener in self._listeners:
-            listener(sample)
+            try:
+                listener(sample)
+            except Exception:
+                _log.exception("sample listener %r of %s raised; the sample was still published", listener, self.name)
 
     def _recover(self, exc: BaseException) -> bool:
         """Reopen the bus after a bus error; False once ``max_reconnects`` is spent (the error latches)."""

@@ -155,6 +155,8 @@ class AtiNetCanEmulator:
         if self._owns_bus:
             self.bus.shutdown()
 
+    stop = close
+
     def __enter__(self) -> "AtiNetCanEmulator":
         return self.start()
 

@@ -136,6 +136,26 @@ def test_samples_have_monotonic_timestamps_from_the_sensor_clock(make_emulator, 
     assert np.all(np.diff(t) > 0)
 
 
+def test_a_raising_listener_does_not_stop_polling(make_emulator, make_sensor, caplog):
+    make_emulator()
+    s = make_sensor()
+    calls = []
+
+    def bad_listener(sample):
+        calls.append(sample)
+        raise RuntimeError("consumer bug")
+
+    s.add_listener(bad_listener)
+    s.connect()
+    wait_until(lambda: len(calls) >= 20, what="20 listener calls")
+    assert fresh(s).valid
+    assert "consumer bug" in caplog.text
+    s.remove_listener(bad_listener)
+    n = len(calls)
+    fresh(s)
+    assert len(calls) <= n + 1
+
+
 def test_close_is_idempotent_and_reconnect_works(make_emulator, make_sensor):
     make_emulator()
     s = make_sensor()
