@@ -43,7 +43,7 @@ class ImpedanceGains(_Model):
     rotational_stiffness: Vec3 = (20.0, 20.0, 20.0)
     damping_ratio: float = Field(1.0, ge=0.0, le=10.0)
     damping_model: Literal["unit_mass", "mass_aware"] = "mass_aware"
-    nullspace_stiffness: float = Field(2.0, ge=0.0, le=100.0)
+    nullspace_stiffness: float = Field(2.0, ge=0.0, le=1000.0)
     #: per-joint clamp of the nullspace posture torque (N m)
     nullspace_torque_max: float = Field(5.0, ge=0.0, le=50.0)
 
@@ -91,7 +91,7 @@ class QPConfig(_Model):
     enabled: bool = True
     weights: tuple[float, ...] | None = None
     slack_weight: float = Field(1e4, gt=0.0)
-    position_horizon: float = Field(0.05, gt=0.0, le=1.0)
+    position_horizon: float = Field(0.2, gt=0.0, le=1.0)
     time_limit: float = Field(200e-6, gt=0.0, le=0.01)
     max_iter: int = Field(200, ge=1, le=10000)
     eps: float = Field(1e-5, gt=0.0, le=1e-1)
@@ -114,13 +114,14 @@ class SafetyConfig(_Model):
     joint_limit_tolerance: float = Field(0.01, ge=0.0, le=0.5)
     #: contact reflex: |F| at the F/T sensor above this latches a stop (N); None disables
     contact_force_threshold: float | None = Field(60.0, gt=0.0)
-    ft_max_age: float = Field(0.005, gt=0.0, le=1.0)
+    ft_max_age: float = Field(0.003, gt=0.0, le=1.0)
     #: planner watchdog: hold the last target after ``hold_after`` s without a new target,
     #: and bring the arm to a damped stop at its current pose after ``stop_after`` s
     watchdog_hold_after: float = Field(0.1, gt=0.0)
     watchdog_stop_after: float = Field(0.5, gt=0.0)
-    #: joint damping of the hold / stop controller (N m s/rad)
-    hold_damping: float = Field(10.0, ge=0.0, le=200.0)
+    #: the hold controller (damped stop, latched faults): joint springs (N m/rad) to the joint
+    #: configuration where the hold began, critically damped per joint (D_i = 2 sqrt(k M_ii))
+    hold_stiffness: float = Field(50.0, ge=0.0, le=1000.0)
     #: this many consecutive missed ticks latch a safe stop
     max_consecutive_misses: int = Field(5, ge=1)
     max_recover_attempts: int = Field(3, ge=1)

@@ -5,17 +5,18 @@ One tick (:meth:`ImpedanceController.step`), all in the loop's time ``now`` (s):
 1. model terms at (q, dq) (Pinocchio);
 2. safety checks: timing (consecutive missed ticks), hard joint / workspace limits,
    contact reflex on the F/T force, F/T freshness; planner watchdog;
-3. the commanded target by mode: TRACK samples the trajectory buffer and shapes it
-   (workspace clip, TCP speed limit); HOLD keeps the shaped target (F/T stale, or the
+3. by mode: TRACK samples the trajectory buffer and shapes it (workspace clip, TCP
+   speed limit) for the impedance law; HOLD keeps the shaped target (F/T stale, or the
    planner silent for ``watchdog_hold_after``); STOP (planner silent for
-   ``watchdog_stop_after``) and FAULT (latched) hold the measured pose where they began,
-   with extra joint damping (a damped stop);
-4. impedance torque + soft joint-limit repulsion -> torque QP -> torque clamp and rate
-   limit (:class:`~controllers.safety.TorqueLimiter`, the last gate).
+   ``watchdog_stop_after``, a damped stop) and FAULT (latched) switch to the joint-space
+   hold controller at the configuration where they began (kept inside the soft joint
+   limits), independent of the Cartesian gains;
+4. + soft joint-limit repulsion -> torque QP -> torque clamp and rate limit
+   (:class:`~controllers.safety.TorqueLimiter`, the last gate).
 
 An exception anywhere in 1-4 latches a ``controller_exception`` fault and the same tick
-returns the hold torque (compensation minus joint damping, rate-limited from the last
-torque), so the process lives and the arm holds. Every returned torque is finite,
+returns the hold torque (rate-limited from the last torque; the last torque itself if
+the model fails), so the process lives and the arm holds. Every returned torque is finite,
 within limits and within one rate step of the previous one.
 """
 
@@ -111,6 +112,7 @@ class ImpedanceController:
         self._consecutive_misses = 0
         self._mode = Mode.TRACK
         self._hold_pose: Array | None = None
+        self._hold_q: Array | None = None
         self._terms: ModelTerms | None = None
         self._wrench: WrenchSample | None = None
         self._ft_fresh = not expects_ft
@@ -131,7 +133,7 @@ class ImpedanceController:
             self.impedance.posture = self._posture_cfg if self._posture_cfg is not None else q.copy()
             tau0 = np.asarray(state.joints.tau, dtype=np.float64)
             self.tau_prev = np.clip(np.where(np.isfinite(tau0), tau0, 0.0), -self.tau_max, self.tau_max)
-            self._mode, self._hold_pose, self._consecutive_misses = Mode.TRACK, None, 0
+            self._mode, self._hold_pose, self._hold_q, self._consecutive_misses = Mode.TRACK, None, None, 0
 
     def _require_started(self) -> TrajectoryBuffer:
         if self.buffer is None:
@@ -170,7 +172,8 @@ class ImpedanceController:
                 tau, qp_used = self._step(state, now, wrench, missed)
             except Exception as exc:  # noqa: BLE001 - any failure must end in a hold, not a dead loop
                 self.stats.exceptions += 1
-                self.latch.trip("controller_exception", f"{type(exc).__name__}: {exc}", now)
+                if self.latch.trip("controller_exception", f"{type(exc).__name__}: {exc}", now):
+                    self._hold_q = None  # chosen by _hold_torque from this state
                 self._mode = Mode.FAULT
                 tau = self._hold_torque(state)
             self.tau_prev = tau
@@ -186,15 +189,12 @@ class ImpedanceController:
         self._check_limits(terms, now)
         mode = self._select_mode(now, terms)
         if mode is Mode.TRACK:
-            T_cmd = self.shaper.step(self.buffer.sample(now), self.dt)
+            tau_d = self.impedance.step(terms, self.shaper.step(self.buffer.sample(now), self.dt), self.dt)
         elif mode is Mode.HOLD:
-            T_cmd = self.shaper.T
+            tau_d = self.impedance.step(terms, self.shaper.T, self.dt)
         else:
-            T_cmd = self._hold_pose
-        tau_d = self.impedance.step(terms, T_cmd, self.dt)
+            tau_d = self.impedance.hold_torque(terms, self._hold_q, cfg.hold_stiffness)
         tau_d = tau_d + joint_limit_repulsion(q, dq, self.q_min, self.q_max, cfg)
-        if mode in (Mode.STOP, Mode.FAULT):
-            tau_d = tau_d - cfg.hold_damping * dq
         lo, hi = self.limiter.bounds(self.tau_prev)
         used = False
         if self.config.qp.enabled:
@@ -208,19 +208,27 @@ class ImpedanceController:
         return self.limiter.apply(tau, self.tau_prev), used
 
     def _hold_torque(self, state: ArmState) -> Array:
-        """Compensation minus joint damping, rate-limited from the last torque; never raises."""
+        """The hold controller, rate-limited from the last torque; never raises."""
         try:
-            dq = np.asarray(state.joints.dq, dtype=np.float64)
-            terms = self.model.compute(state.joints.q, dq)
-            tau = self.impedance.hold_torque(terms, self.config.safety.hold_damping)
+            terms = self.model.compute(state.joints.q, state.joints.dq)
+            if self._hold_q is None:
+                self._begin_hold(terms)
+            tau = self.impedance.hold_torque(terms, self._hold_q, self.config.safety.hold_stiffness)
         except Exception:  # noqa: BLE001 - the model itself failed: keep the last torque
             tau = self.tau_prev
         return self.limiter.apply(tau, self.tau_prev)
 
+    def _begin_hold(self, terms: ModelTerms) -> None:
+        """Hold where we are (joints kept inside the soft zone, so the hold never pushes outwards)."""
+        m = self.config.safety.joint_soft_margin
+        lo, hi = self.q_min + m, self.q_max - m
+        self._hold_q = np.clip(terms.q, np.minimum(lo, hi), np.maximum(lo, hi))
+        self._hold_pose = terms.T_base_tcp.copy()
+
     # ---------------------------------------------------------------- safety checks
     def _trip(self, kind: str, message: str, now: float) -> None:
         if self.latch.trip(kind, message, now):
-            self._hold_pose = self._terms.T_base_tcp.copy()
+            self._begin_hold(self._terms)
             self._mode = Mode.FAULT
 
     def _check_timing(self, missed: int, now: float) -> None:
@@ -272,7 +280,7 @@ class ImpedanceController:
             if silent > cfg.watchdog_stop_after:
                 if self._mode is not Mode.STOP:
                     self.stats.watchdog_stops += 1
-                    self._hold_pose = terms.T_base_tcp.copy()
+                    self._begin_hold(terms)
                     self.shaper.reset(self._hold_pose)
                 mode = Mode.STOP
             elif silent > cfg.watchdog_hold_after or not self._ft_fresh:
@@ -304,4 +312,4 @@ class ImpedanceController:
             T = self._terms.T_base_tcp.copy()
             self.buffer.reset(T, now)
             self.shaper.reset(T)
-            self._mode, self._hold_pose, self._consecutive_misses = Mode.TRACK, None, 0
+            self._mode, self._hold_pose, self._hold_q, self._consecutive_misses = Mode.TRACK, None, None, 0

@@ -14,7 +14,8 @@ Damping per axis (``ImpedanceGains.damping_model``):
   the task-space inertia; critically damped per axis at zeta = 1.
 
 The nullspace projector is dynamically consistent: N = I - J^T Jbar^T with
-Jbar = M^-1 J^T Lambda; d_ns = 2 sqrt(k_ns). Gains change live through
+Jbar = M^-1 J^T Lambda; d_ns = 2 sqrt(k_ns). :meth:`CartesianImpedance.hold_torque` is
+the joint-space hold used by stops and latched faults. Gains change live through
 :class:`GainRamp`: a new set is reached linearly over ``ramp_time``, never stepped.
 """
 
@@ -149,6 +150,10 @@ class CartesianImpedance:
         self.last = ImpedanceTerms(error=e, force=F, nullspace=tau_ns)
         return tau_task + tau_ns + self.compensation_torque(terms)
 
-    def hold_torque(self, terms: ModelTerms, damping: float) -> Array:
-        """Joint damping plus compensation: the torque of the hold / damped-stop controller."""
-        return self.compensation_torque(terms) - damping * terms.dq
+    def hold_torque(self, terms: ModelTerms, q_hold: Array, stiffness: float) -> Array:
+        """Joint-space hold: compensation + k (q_hold - q) - 2 sqrt(k M_ii) dq (n,) N m.
+
+        Independent of the Cartesian gains, so a latched fault never depends on them.
+        """
+        D = 2.0 * np.sqrt(stiffness * np.maximum(terms.M.diagonal(), 0.0))
+        return self.compensation_torque(terms) + stiffness * (q_hold - terms.q) - D * terms.dq

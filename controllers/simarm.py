@@ -36,15 +36,18 @@ JOINTS = tuple(f"joint{i}" for i in range(1, 8))
 HOME_Q = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
 
 
-def arm_with_wall(arm_xml: Path = PANDA_XML, x: float = 0.6, stiffness: float | None = None) -> mujoco.MjModel:
-    """The arm plus a rigid vertical wall whose face is the plane ``x`` (m) in the base frame.
+def arm_with_wall(arm_xml: Path = PANDA_XML, x: float = 0.6, z: tuple[float, float] = (0.0, 1.0),
+                  stiffness: float | None = None) -> mujoco.MjModel:
+    """The arm plus a rigid, frictionless vertical wall: face on the plane ``x`` (m, base frame),
+    spanning heights ``z`` (m) (keep it below the arm's links to touch only the tool).
 
     ``stiffness``: None = MuJoCo's default (near-rigid) contact; else a soft contact of
     this normal stiffness (N/m, via solref = (-stiffness, -damping)).
     """
     spec = mujoco.MjSpec.from_file(str(arm_xml))
-    body = spec.worldbody.add_body(name="wall", pos=[x + 0.05, 0.0, 0.5])
-    g = body.add_geom(name="wall_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.05, 0.6, 0.5],
+    zc, hz = 0.5 * (z[0] + z[1]), 0.5 * (z[1] - z[0])
+    body = spec.worldbody.add_body(name="wall", pos=[x + 0.05, 0.0, zc])
+    g = body.add_geom(name="wall_geom", type=mujoco.mjtGeom.mjGEOM_BOX, size=[0.05, 0.6, hz],
                       contype=1, conaffinity=3, friction=[0.0, 0.0, 0.0], condim=1)
     if stiffness is not None:
         g.solref = [-stiffness, -2.0 * np.sqrt(stiffness)]

@@ -17,6 +17,7 @@ from controllers.loop import ControlLoop
 from controllers.model import RobotModel
 from controllers.simarm import PANDA_XML, SimArm, SimForceTorque
 from lag_hw.clock import VirtualClock
+from lag_hw.errors import SafetyViolationError
 from lag_hw.executors import FunctionComponent, VirtualTimeExecutor
 
 
@@ -41,19 +42,44 @@ class Rig:
         return self.controller.buffer.sample(0.0) if self._T0 is None else self._T0
 
     def run(self, seconds: float, planner=None, planner_period: float = 0.02, on_tick=None) -> None:
-        """Run the loop (and an optional planner callback ``planner(now)``) for ``seconds`` of virtual time."""
+        """Run the loop for ``seconds`` of virtual time, with an optional planner callback
+        ``planner(now)`` (before the loop's tick at equal times) and ``on_tick(now)`` (right after
+        every loop tick: sees this tick's output and the state after its physics step)."""
         comps = [self.loop.component()]
-        if on_tick is not None:
-            comps = [FunctionComponent("probe", self.loop.period, lambda c: on_tick(c.now()))] + comps
         if planner is not None:
-            comps.append(FunctionComponent("planner", planner_period, lambda c: planner(c.now())))
+            comps.insert(0, FunctionComponent("planner", planner_period, lambda c: planner(c.now())))
+        if on_tick is not None:
+            comps.append(FunctionComponent("probe", self.loop.period, lambda c: on_tick(c.now())))
         t_start = self.clock.now()
         ex = VirtualTimeExecutor(comps, self.clock)
         ex.run_until(t_start + seconds - 1e-9)
 
+    def record(self) -> tuple[list, callable]:
+        """(rows, on_tick): on_tick appends (t, tau (7,), q (7,), tcp position (3,), mode) per tick."""
+        rows: list = []
+
+        def on_tick(now: float) -> None:
+            out = self.loop.last_output
+            st = self.arm.read_state()
+            rows.append((now, out.tau.copy(), st.joints.q.copy(), st.tcp.position.copy(), out.mode.value))
+
+        return rows, on_tick
+
     def hold_planner(self, T: np.ndarray, lead: float = 0.02):
-        """A planner that re-sends the absolute target T every call (stamped ``lead`` s ahead)."""
-        return lambda now: self.controller.push_target(now + lead, T, now)
+        """A planner that re-sends the absolute target T every call (stamped ``lead`` s ahead).
+
+        Like a real planner it gets SafetyViolationError while a fault is latched; it counts
+        those in ``self.refused`` and carries on.
+        """
+        self.refused = 0
+
+        def planner(now: float) -> None:
+            try:
+                self.controller.push_target(now + lead, T, now)
+            except SafetyViolationError:
+                self.refused += 1
+
+        return planner
 
 
 @pytest.fixture

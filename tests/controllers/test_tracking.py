@@ -1,0 +1,50 @@
+"""Closed loop on the simulated Panda (virtual time): step response and contact with a wall."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from controllers.config import ControllerConfig, ImpedanceGains
+from controllers.simarm import arm_with_wall
+
+
+def test_5cm_step_settles_within_2_percent_in_1_5_s_without_overshoot(make_rig):
+    rig = make_rig()  # default gains
+    T1 = rig.T0.copy()
+    T1[0, 3] += 0.05
+    x = []
+    rig.run(1.5, planner=rig.hold_planner(T1), on_tick=lambda now: x.append(rig.arm.read_state().tcp.position.copy()))
+    x = np.array(x) - rig.T0[:3, 3]
+    progress = x[:, 0] / 0.05
+    assert progress.max() <= 1.05, f"overshoot {progress.max() - 1:.3f}"
+    outside = np.flatnonzero(np.abs(progress - 1.0) > 0.02)
+    settle_t = (outside[-1] + 1) * rig.loop.period if outside.size else 0.0
+    assert settle_t <= 1.5 and abs(progress[-1] - 1.0) <= 0.02, f"settles at {settle_t:.3f} s"
+    assert np.abs(x[-1, 1:]).max() < 0.002  # the other axes stay put
+    assert rig.controller.mode.value == "track"
+
+
+def test_wall_contact_force_is_K_times_penetration_of_the_target(make_rig, panda_model):
+    K, d = 500.0, 0.04
+    probe = make_rig()
+    p0 = probe.T0[:3, 3]
+    tip_radius = 0.015  # the ball tip touches the wall with its side; the TCP is on its axis
+    wall_x = p0[0] + 0.03
+    surface_x = wall_x - tip_radius
+    cfg = ControllerConfig(gains=ImpedanceGains(translational_stiffness=(K, K, K)))
+    rig = make_rig(cfg, model=arm_with_wall(x=wall_x, z=(p0[2] - 0.05, p0[2] + 0.06)), with_ft=True)
+    assert rig.arm.d.ncon == 0  # the wall only meets the tool, and not yet
+    rig.run(0.3)  # settle in free space, then tare the F/T (tool weight, like a real sensor)
+    R_base_ft = panda_model.forward_kinematics(rig.arm.read_state().joints.q, "ft_sensor")[:3, :3]
+    tare = R_base_ft @ rig.arm.wrench().force
+    T1 = rig.T0.copy()
+    T1[0, 3] = surface_x + d
+    rig.run(2.0, planner=rig.hold_planner(T1))
+    forces = []
+    rig.run(0.5, planner=rig.hold_planner(T1),
+            on_tick=lambda now: forces.append(R_base_ft @ rig.arm.wrench().force - tare))
+    f = np.array(forces)
+    assert np.ptp(f[:, 0]) < 0.05 * K * d  # steady
+    assert abs(abs(f[:, 0].mean()) - K * d) <= 0.1 * K * d, f"|F_x| = {abs(f[:, 0].mean()):.2f} N, K d = {K * d:.2f} N"
+    assert rig.arm.read_state().tcp.position[0] < surface_x + 0.005  # the wall stopped the arm
+    assert rig.controller.mode.value == "track"
