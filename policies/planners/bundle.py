@@ -1,0 +1,115 @@
+"""PolicyBundle: the vision and force policies a planner runs, from checkpoints or seeded random init.
+
+Sources, per policy: a checkpoint directory (``policies.checkpoint``: safetensors +
+config.json, never unpickled), or, when none is given, a freshly initialised network
+of the configured architecture with ``torch.manual_seed(init_seed)`` (vision) and
+``init_seed + 1`` (force), for pipeline tests and latency studies.
+
+Both policies must share one noise schedule and one action normalization (one noisy
+trajectory in one normalized action space): checkpoints are checked against each
+other (``LagComposer.check_compatible``); a randomly initialised policy adopts the
+schedule and normalizations of the checkpoint beside it, else those of the config.
+:meth:`PolicyBundle.check_planner` refuses a planner whose F/T window or point
+count does not fit the networks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from pydantic import BaseModel, Field
+
+from lag_hw.errors import ConfigurationError
+from policies.checkpoint import CheckpointConfig, load_checkpoint
+from policies.composer import FusionConfig, LagComposer
+from policies.diffusion import NoiseSchedule
+from policies.nets.force import ForcePolicy, ForcePolicyConfig
+from policies.nets.vision import VisionPolicy, VisionPolicyConfig
+from policies.normalization import ActionNormalization, ForceNormalization
+from policies.planners.config import PlannerConfig
+
+
+class PolicyBundleConfig(BaseModel):
+    """Where the two policies come from, and what a random init uses."""
+
+    model_config = {"extra": "forbid", "frozen": True}
+
+    vision_checkpoint: Path | None = Field(None, description="checkpoint directory of the vision policy")
+    force_checkpoint: Path | None = Field(None, description="checkpoint directory of the force policy")
+    vision: VisionPolicyConfig = Field(VisionPolicyConfig(), description="architecture for a random init")
+    force: ForcePolicyConfig = Field(ForcePolicyConfig(), description="architecture for a random init")
+    schedule: NoiseSchedule = NoiseSchedule()
+    action_normalization: ActionNormalization = ActionNormalization(position_scale=10.0)
+    force_normalization: ForceNormalization = ForceNormalization()
+    init_seed: int = Field(0, ge=0)
+    optimize: bool = Field(True, description="frozen TorchScript UNets (same arithmetic, faster)")
+
+
+@dataclass(frozen=True)
+class PolicyBundle:
+    """Two networks and the spaces they share. ``sources``: (vision, force) checkpoint path or 'random'."""
+
+    vision: VisionPolicy
+    force: ForcePolicy
+    schedule: NoiseSchedule
+    action_normalization: ActionNormalization
+    force_normalization: ForceNormalization
+    sources: tuple[str, str]
+    optimize: bool = True
+
+    def composer(self, fusion: FusionConfig = FusionConfig()) -> LagComposer:
+        """A LagComposer over these networks with the given fusion settings."""
+        return LagComposer(self.vision, self.force, self.schedule, self.action_normalization,
+                           self.force_normalization, fusion, optimize=self.optimize)
+
+    def check_planner(self, config: PlannerConfig) -> None:
+        """Refuse a planner config whose observations do not fit the networks."""
+        problems = []
+        f, v = self.force.config, self.vision.config
+        if config.ft_window_steps != f.ft_steps:
+            problems.append(f"the F/T window has {config.ft_window_steps} samples (ft_history_s * ft_history_hz) "
+                            f"but the force policy takes ft_steps={f.ft_steps}")
+        if f.ft_channels != 6:
+            problems.append(f"the force policy takes {f.ft_channels} F/T channels, the planner gives 6")
+        if config.point_cloud.num_points != v.num_points:
+            problems.append(f"point_cloud.num_points={config.point_cloud.num_points} but the vision policy "
+                            f"takes num_points={v.num_points}")
+        if v.encoder.in_features != 6:
+            problems.append(f"the vision policy takes {v.encoder.in_features} point features, the planner gives 6 (xyz rgb)")
+        if problems:
+            raise ConfigurationError("planner and policies do not fit: " + "; ".join(problems))
+
+
+def load_bundle(config: PolicyBundleConfig = PolicyBundleConfig()) -> PolicyBundle:
+    """Build both policies (checkpoint or random init) and check that they can be composed."""
+    loaded: dict[str, tuple[torch.nn.Module, CheckpointConfig]] = {}
+    for kind, path, expect in (("vision", config.vision_checkpoint, VisionPolicyConfig),
+                               ("force", config.force_checkpoint, ForcePolicyConfig)):
+        if path is None:
+            continue
+        model, ck = load_checkpoint(path)
+        if not isinstance(ck.policy, expect):
+            raise ConfigurationError(f"{kind}_checkpoint {path} holds a {ck.policy.kind} policy, "
+                                     f"expected a {kind} policy")
+        loaded[kind] = (model, ck)
+    if len(loaded) == 2:
+        LagComposer.check_compatible(loaded["vision"][1], loaded["force"][1])
+    ref = next(iter(loaded.values()))[1] if loaded else None
+    schedule = ref.schedule if ref is not None else config.schedule
+    action_norm = ref.action_normalization if ref is not None else config.action_normalization
+    force_norm = (loaded["force"][1].force_normalization if "force" in loaded else None) or config.force_normalization
+
+    vision = loaded["vision"][0] if "vision" in loaded else _random_init(VisionPolicy, config.vision, config.init_seed)
+    force = loaded["force"][0] if "force" in loaded else _random_init(ForcePolicy, config.force, config.init_seed + 1)
+    sources = (str(config.vision_checkpoint) if "vision" in loaded else "random",
+               str(config.force_checkpoint) if "force" in loaded else "random")
+    return PolicyBundle(vision, force, schedule, action_norm, force_norm, sources, config.optimize)  # type: ignore[arg-type]
+
+
+def _random_init(cls: type, arch: VisionPolicyConfig | ForcePolicyConfig, seed: int) -> torch.nn.Module:
+    """A seeded fresh network; the global torch RNG is left as it was."""
+    with torch.random.fork_rng(devices=[]):
+        torch.manual_seed(seed)
+        return cls(arch).eval()
