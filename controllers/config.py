@@ -106,6 +106,8 @@ class SafetyConfig(_Model):
     workspace_tolerance: float = Field(0.02, ge=0.0, le=0.5)
     max_tcp_speed: float = Field(0.25, gt=0.0, le=2.0)
     max_tcp_angular_speed: float = Field(1.0, gt=0.0, le=10.0)
+    #: a measured TCP speed above this multiple of max_tcp_speed latches a fault
+    tcp_speed_fault_factor: float = Field(2.0, ge=1.0, le=100.0)
     #: soft joint-limit zone width (rad) and repulsion stiffness (N m/rad), joint damping in it (N m s/rad)
     joint_soft_margin: float = Field(0.15, ge=0.0, le=1.0)
     joint_repulsion_stiffness: float = Field(30.0, ge=0.0, le=1000.0)

@@ -188,10 +188,12 @@ class ImpedanceController:
         self._check_ft(wrench, now)
         self._check_limits(terms, now)
         mode = self._select_mode(now, terms)
+        speed = (cfg.max_tcp_speed, cfg.max_tcp_angular_speed)
         if mode is Mode.TRACK:
-            tau_d = self.impedance.step(terms, self.shaper.step(self.buffer.sample(now), self.dt), self.dt)
+            T_cmd = self.shaper.step(self.buffer.sample(now), self.dt)
+            tau_d = self.impedance.step(terms, T_cmd, self.dt, speed)
         elif mode is Mode.HOLD:
-            tau_d = self.impedance.step(terms, self.shaper.T, self.dt)
+            tau_d = self.impedance.step(terms, self.shaper.T, self.dt, speed)
         else:
             tau_d = self.impedance.hold_torque(terms, self._hold_q, cfg.hold_stiffness)
         tau_d = tau_d + joint_limit_repulsion(q, dq, self.q_min, self.q_max, cfg)
@@ -261,6 +263,10 @@ class ImpedanceController:
         for i in (np.flatnonzero(outside) if outside.any() else ()):
             out.append(f"joint {self.description.joint_names[i]} at {terms.q[i]:.4f} rad outside "
                        f"[{self.q_min[i]:.4f}, {self.q_max[i]:.4f}]")
+        v = terms.J[:3] @ terms.dq
+        v_fault = cfg.tcp_speed_fault_factor * cfg.max_tcp_speed
+        if float(v @ v) > v_fault * v_fault:
+            out.append(f"TCP speed {float(np.linalg.norm(v)):.3f} m/s above {v_fault:.3f} m/s")
         p = terms.T_base_tcp[:3, 3]
         if not self.shaper.inside_workspace(p):
             out.append(f"TCP at {np.round(p, 4).tolist()} m outside workspace "
@@ -269,7 +275,8 @@ class ImpedanceController:
 
     def _check_limits(self, terms: ModelTerms, now: float) -> None:
         for v in self._limit_violations(terms):
-            self._trip("workspace" if v.startswith("TCP") else "joint_limit", v, now)
+            kind = "joint_limit" if v.startswith("joint") else "tcp_speed" if v.startswith("TCP speed") else "workspace"
+            self._trip(kind, v, now)
 
     def _select_mode(self, now: float, terms: ModelTerms) -> Mode:
         cfg = self.config.safety

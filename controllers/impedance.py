@@ -13,6 +13,10 @@ Damping per axis (``ImpedanceGains.damping_model``):
 - ``mass_aware`` (default): D_i = 2 zeta sqrt(K_i Lambda_ii), Lambda = (J M^-1 J^T)^-1
   the task-space inertia; critically damped per axis at zeta = 1.
 
+Either way D is scaled down when dt trace(D Lambda^-1) > 1 (an upper bound of the largest
+eigenvalue of the damping's joint-space action M^-1 J^T D J times dt; explicit damping is
+unstable above 2): unit-mass rotational damping on the Panda's light wrist needs that at 1 kHz.
+
 The nullspace projector is dynamically consistent: N = I - J^T Jbar^T with
 Jbar = M^-1 J^T Lambda; d_ns = 2 sqrt(k_ns). :meth:`CartesianImpedance.hold_torque` is
 the joint-space hold used by stops and latched faults. Gains change live through
@@ -34,6 +38,7 @@ from lag_hw.geometry import so3_log
 Array = NDArray[np.float64]
 
 _LAMBDA_REG = 1e-6  # regularises J M^-1 J^T near singularities
+_BARRIER_GAIN = 10.0  # speed-barrier damping, in multiples of the impedance damping
 
 
 def _gain_vector(g: ImpedanceGains) -> Array:
@@ -128,19 +133,33 @@ class CartesianImpedance:
             tau += terms.bias - terms.gravity
         return tau
 
-    def step(self, terms: ModelTerms, T_target: Array, dt: float) -> Array:
-        """Torque (n,) N m for the target T_base_tcp (4, 4); advances the gain ramp by dt (s)."""
+    def step(self, terms: ModelTerms, T_target: Array, dt: float,
+             speed_limits: tuple[float, float] | None = None) -> Array:
+        """Torque (n,) N m for the target T_base_tcp (4, 4); advances the gain ramp by dt (s).
+
+        speed_limits: (m/s, rad/s) TCP speed barrier: above either limit an extra damping
+        force/torque opposes the excess speed (the target itself is already speed-limited).
+        """
         x = self.gains.advance(dt)
         K, zeta, k_ns = x[:6], x[6], x[7]
         J, Minv = terms.J, terms.Minv
         JMinv = J @ Minv
-        Lambda = np.linalg.inv(JMinv @ J.T + self._reg)
+        Lambda_inv = JMinv @ J.T
+        Lambda = np.linalg.inv(Lambda_inv + self._reg)
         if self.damping_model == "mass_aware":
             D = 2.0 * zeta * np.sqrt(K * np.maximum(Lambda.diagonal(), 0.0))
         else:
             D = 2.0 * zeta * np.sqrt(K)
+        # Discrete-time stability of the damping at period dt: keep lambda_max(D Lambda^-1) dt
+        # below 1 (bounded by its trace); binds only near singular or very light configurations.
+        load = dt * float(D @ Lambda_inv.diagonal())
+        if load > 1.0:
+            D = D / load
+        v = J @ terms.dq
         e = self.task_error(terms.T_base_tcp, T_target)
-        F = K * e - D * (J @ terms.dq)
+        F = K * e - D * v
+        if speed_limits is not None:
+            F += self._speed_barrier(v, D, speed_limits)
         tau_task = J.T @ F
         tau0 = k_ns * (self.posture - terms.q) - 2.0 * math.sqrt(k_ns) * terms.dq
         # N tau0 = tau0 - J^T Jbar^T tau0, Jbar^T = Lambda J M^-1 (M^-1 symmetric)
@@ -149,6 +168,22 @@ class CartesianImpedance:
         tau_ns = np.minimum(np.maximum(tau_ns, -lim), lim)
         self.last = ImpedanceTerms(error=e, force=F, nullspace=tau_ns)
         return tau_task + tau_ns + self.compensation_torque(terms)
+
+    @staticmethod
+    def _speed_barrier(v: Array, D: Array, limits: tuple[float, float]) -> Array:
+        """-B (|v| - v_max) v/|v| for the translational and rotational parts above their limits.
+
+        B is ``_BARRIER_GAIN`` times the largest damping of that part (N s/m, N m s/rad), which
+        starts 5 % below the limit so the measured speed stays at or under it.
+        """
+        F = np.zeros(6)
+        for sl, v_max in ((slice(0, 3), limits[0]), (slice(3, 6), limits[1])):
+            vs = v[sl]
+            speed = math.sqrt(float(vs @ vs))
+            onset = 0.95 * v_max
+            if speed > onset:
+                F[sl] = -_BARRIER_GAIN * float(D[sl].max()) * (speed - onset) * vs / speed
+        return F
 
     def hold_torque(self, terms: ModelTerms, q_hold: Array, stiffness: float) -> Array:
         """Joint-space hold: compensation + k (q_hold - q) - 2 sqrt(k M_ii) dq (n,) N m.

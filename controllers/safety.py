@@ -105,7 +105,7 @@ class Fault:
     t: float
 
 
-FAULT_KINDS = ("joint_limit", "workspace", "contact_force", "overrun", "controller_exception")
+FAULT_KINDS = ("joint_limit", "workspace", "tcp_speed", "contact_force", "overrun", "controller_exception")
 
 
 @dataclass

@@ -129,6 +129,12 @@ class SimArm(Arm):
             mujoco.mj_step(self.m, self.d)
         mujoco.mj_forward(self.m, self.d)
 
+    def step(self, n: int = 1) -> None:
+        """Advance physics ``n`` control periods holding the current torque (time passing without commands)."""
+        for _ in range(n * self.substeps):
+            mujoco.mj_step(self.m, self.d)
+        mujoco.mj_forward(self.m, self.d)
+
     def wrench(self) -> WrenchSample:
         """F/T reading now (the wrench the tool applies to the sensor, site frame)."""
         s = self.d.sensordata

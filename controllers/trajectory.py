@@ -92,11 +92,11 @@ class TrajectoryBuffer:
                 self.stats.rejected_invalid += 1
             raise
         with self._lock:
-            if t <= self._last_push_t or len(self._queue) >= self._capacity:
-                self.stats.dropped_out_of_order += 1
-                return False
             if t < now:
                 self.stats.dropped_past += 1
+                return False
+            if t <= self._last_push_t or len(self._queue) >= self._capacity:
+                self.stats.dropped_out_of_order += 1
                 return False
             if not self._queue:
                 # New segment starts from where the target is now, not from a stale anchor time.

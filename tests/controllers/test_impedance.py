@@ -80,7 +80,13 @@ def test_damping_models(panda_model):
         v = terms.J @ dq
         Lam = np.linalg.inv(terms.J @ terms.Minv @ terms.J.T)
         D = 2 * np.sqrt(K) if model == "unit_mass" else 2 * np.sqrt(K * np.diag(Lam))
-        np.testing.assert_allclose(imp.last.force, -D * v, rtol=1e-5)
+        # the discrete-time stability cap: trace(D Lambda^-1) dt <= 1
+        load = 0.001 * D @ np.diag(np.linalg.inv(Lam))
+        if model == "mass_aware":
+            assert load < 1.0  # at the home pose the cap does not bind
+        else:
+            assert load > 1.0  # unit-mass rotational damping on the light wrist would be near-unstable at 1 kHz
+        np.testing.assert_allclose(imp.last.force, -D / max(1.0, load) * v, rtol=1e-5)
 
 
 def test_compensation_switches_and_nullspace_clamp(panda_model):

@@ -47,7 +47,8 @@ def test_out_of_order_and_past_waypoints_dropped_and_counted():
     assert not buf.push(0.1, _T([9, 9, 9]), now=0.0)  # older than the newest accepted
     assert not buf.push(0.2, _T([9, 9, 9]), now=0.0)  # same stamp
     assert buf.push(0.3, _T([0.3, 0, 0]), now=0.05)
-    assert not buf.push(0.04, _T([9, 9, 9]), now=0.05) and buf.stats.dropped_out_of_order == 3
+    assert not buf.push(0.25, _T([9, 9, 9]), now=0.05) and buf.stats.dropped_out_of_order == 3
+    assert not buf.push(0.04, _T([9, 9, 9]), now=0.05) and buf.stats.dropped_past == 1  # before now
     buf2 = TrajectoryBuffer(_T([0, 0, 0]), t0=0.0)
     assert not buf2.push(0.5, _T([9, 9, 9]), now=1.0)
     assert buf2.stats.dropped_past == 1 and buf2.pending == 0

@@ -1,0 +1,370 @@
+"""Faults of DESIGN.md the controller must survive (1-5, 9-14), each with its pass criterion.
+
+All in virtual time on the simulated arm, except the wall-clock overrun test, which
+counts ticks (never compares durations).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+
+from controllers.config import ControllerConfig, ImpedanceGains, SafetyConfig
+from controllers.controller import Mode
+from controllers.simarm import SimArm, arm_with_wall
+from lag_hw.errors import ConfigurationError, InvalidCommandError, SafetyViolationError
+from lag_hw.geometry import make_transform, rotation_angle, so3_exp
+
+STEP = 1.0 + 1e-9  # N m per 1 ms tick
+
+
+def safety(**kw) -> ControllerConfig:
+    return ControllerConfig(safety=SafetyConfig(**kw))
+
+
+def drive(rig, n_ticks: int, skips: dict[int, int] | None = None, planner=None, planner_every: int = 20):
+    """Tick the loop by hand: before tick k, ``skips[k]`` periods pass without a tick (physics
+    keeps running with the held torque), as after an overrun. Returns per-tick (tau, mode)."""
+    skips = skips or {}
+    out = []
+    t = rig.clock.now()
+    for k in range(n_ticks):
+        s = skips.get(k, 0)
+        if s:
+            rig.arm.step(s)
+            t += s * rig.loop.period
+        rig.clock.advance_to(t)
+        if planner is not None and k % planner_every == 0:
+            planner(t)
+        o = rig.loop.tick(t)
+        out.append((o.tau.copy(), o.mode))
+        t += rig.loop.period
+    return out
+
+
+def max_dtau(rows, tau0) -> float:
+    taus = np.array([tau0] + [r[0] for r in rows])
+    return float(np.abs(np.diff(taus, axis=0)).max())
+
+
+# 1 ------------------------------------------------------------------------------------------
+def test_overruns_counted_rate_limit_holds_and_consecutive_misses_latch(make_rig):
+    rig = make_rig(safety(max_consecutive_misses=3))
+    T1 = rig.T0.copy()
+    T1[0, 3] += 0.05
+    tau0 = rig.controller.tau_prev.copy()
+    skips = {100: 2, 300: 5, 500: 3}  # isolated 2-5 ms stalls
+    rows = drive(rig, 700, skips, planner=rig.hold_planner(T1))
+    assert rig.loop.overruns == 10 and rig.controller.stats.missed_ticks == 10
+    assert rig.controller.latch.fault is None and max_dtau(rows, tau0) <= STEP
+    tau1 = rig.controller.tau_prev.copy()
+    rows = drive(rig, 50, {10: 2, 11: 2, 12: 2}, planner=rig.hold_planner(T1))  # 3 late ticks in a row
+    assert rig.controller.latch.fault.kind == "overrun"
+    assert rows[12][1] is Mode.FAULT and rows[11][1] is Mode.TRACK
+    assert max_dtau(rows, tau1) <= STEP
+
+
+class StallingArm(SimArm):
+    """Sleeps ``stall_s`` inside the given command numbers: a real overrun of the wall-clock loop."""
+
+    def __init__(self, stall_at: set[int], stall_s: float) -> None:
+        super().__init__()
+        self.stall_at, self.stall_s, self.commands = stall_at, stall_s, 0
+        self.applied: list[np.ndarray] = []
+
+    def _apply_torque(self, tau):
+        self.commands += 1
+        self.applied.append(tau.copy())
+        if self.commands in self.stall_at:
+            time.sleep(self.stall_s)
+        super()._apply_torque(tau)
+
+
+def test_wall_clock_overrun_skips_ticks_without_catch_up(panda_model):
+    from controllers.controller import ImpedanceController
+    from controllers.loop import ControlLoop
+
+    stalls = {200, 400, 600}
+    arm = StallingArm(stalls, 0.004)
+    arm.connect()
+    ctl = ImpedanceController(panda_model, arm.description, safety(max_consecutive_misses=1000))
+    loop = ControlLoop(arm, ctl)
+    t0 = time.perf_counter()
+    loop.start()
+    while arm.commands < 800 and time.perf_counter() - t0 < 20:
+        time.sleep(0.01)
+    loop.stop()
+    elapsed_ticks = (time.perf_counter() - t0) / loop.period
+    assert loop.error is None and arm.commands >= 800
+    assert loop.overruns >= 3 * len(stalls)  # a 4 ms stall skips at least 3 periods
+    # no catch-up burst: ticks + skipped periods account for the elapsed time, never more ticks
+    assert loop.cycles + loop.overruns <= elapsed_ticks + 2
+    taus = np.array(arm.applied)
+    assert np.abs(np.diff(taus, axis=0)).max() <= STEP
+    s = loop.stats()
+    assert s.cycles == loop.cycles and s.compute_us["max"] > 0
+
+
+# 2 ------------------------------------------------------------------------------------------
+def test_silent_planner_hold_then_damped_stop_with_small_drift(make_rig):
+    rig = make_rig(safety(watchdog_hold_after=0.1, watchdog_stop_after=0.5))
+    T = rig.T0.copy()
+
+    def moving(now):
+        T[0, 3] = rig.T0[0, 3] + 0.2 * now  # 0.2 m/s, then silence after 0.3 s
+        if now < 0.3:
+            rig.controller.push_target(now + 0.02, T, now)
+
+    rows, probe = rig.record()
+    rig.run(3.0, planner=moving, on_tick=probe)
+    modes = [r[4] for r in rows]
+    t = np.array([r[0] for r in rows])
+    first = {m: t[modes.index(m)] for m in ("hold", "stop")}
+    last_push = 0.28  # the planner runs every 20 ms
+    assert last_push + 0.1 < first["hold"] <= last_push + 0.1 + 0.0015
+    assert last_push + 0.5 < first["stop"] <= last_push + 0.5 + 0.0015
+    assert modes[-1] == "stop" and rig.controller.stats.watchdog_stops == 1
+    i_stop = modes.index("stop")
+    p = np.array([r[3] for r in rows[i_stop:]])
+    assert np.linalg.norm(p - p[0], axis=1).max() < 0.005
+    # a new target ends the stop
+    rig.controller.push_target(rig.clock.now() + 0.02, rig.T0, rig.clock.now())
+    rig.run(0.01)
+    assert rig.controller.mode is Mode.TRACK
+
+
+# 3 ------------------------------------------------------------------------------------------
+def test_target_jump_is_rate_limited_to_the_tcp_speed_limit(make_rig, panda_model):
+    rig = make_rig()
+    T = rig.T0
+    jump = make_transform(so3_exp([0.0, 0.0, np.pi / 2]) @ T[:3, :3], T[:3, 3] + [0.3, 0.4, 0.0])  # 0.5 m, 90 deg
+    rows, probe = rig.record()
+    rig.run(4.0, planner=rig.hold_planner(jump), on_tick=probe)
+    p = np.array([r[3] for r in rows])
+    v = np.linalg.norm(np.diff(p, axis=0), axis=1) / rig.loop.period
+    assert v.max() <= rig.controller.config.safety.max_tcp_speed * 1.02, f"peak TCP speed {v.max():.3f} m/s"
+    R = [panda_model.forward_kinematics(r[2])[:3, :3] for r in rows]
+    w = np.array([rotation_angle(R[i].T @ R[i + 1]) for i in range(len(R) - 1)]) / rig.loop.period
+    assert w.max() <= rig.controller.config.safety.max_tcp_angular_speed * 1.02
+    assert np.linalg.norm(p[-1] - jump[:3, 3]) < 0.01  # and it gets there
+
+
+# 4 ------------------------------------------------------------------------------------------
+def test_malformed_targets_rejected_counted_previous_kept_torque_finite(make_rig):
+    rig = make_rig(safety(watchdog_hold_after=5.0, watchdog_stop_after=5.0))  # one target, no planner
+    T1 = rig.T0.copy()
+    T1[2, 3] += 0.03
+    rig.controller.push_target(0.1, T1, 0.0)
+    bad_rot = T1.copy()
+    bad_rot[:3, :3] *= 1.2
+    nan = T1.copy()
+    nan[1, 3] = np.nan
+    inf = T1.copy()
+    inf[0, 0] = np.inf
+    for bad in (nan, inf, np.eye(3), bad_rot, [[1, 2], [3, 4]]):
+        with pytest.raises(InvalidCommandError):
+            rig.controller.push_target(0.2, bad, 0.0)
+    assert rig.controller.buffer.stats.rejected_invalid == 5
+    rows, probe = rig.record()
+    rig.run(1.5, on_tick=probe)
+    assert all(np.all(np.isfinite(r[1])) for r in rows)
+    assert np.linalg.norm(rows[-1][3] - T1[:3, 3]) < 0.002  # the previous valid target was reached
+    with pytest.raises(InvalidCommandError, match="NaN"):
+        rig.arm.command_torque(np.full(7, np.nan))
+    with pytest.raises(ConfigurationError, match="gains.translational_stiffness"):
+        rig.controller.set_gains({"translational_stiffness": (float("nan"), 1, 1)})
+
+
+# 5 ------------------------------------------------------------------------------------------
+def test_past_and_out_of_order_targets_dropped_and_counted(make_rig):
+    rig = make_rig(safety(watchdog_hold_after=5.0, watchdog_stop_after=5.0))
+    T1 = rig.T0.copy()
+    T1[1, 3] += 0.03
+    wrong = rig.T0.copy()
+    wrong[1, 3] -= 0.05
+    rig.run(0.2)
+    now = rig.clock.now()
+    assert rig.controller.push_target(now + 0.1, T1, now)
+    assert not rig.controller.push_target(now + 0.05, wrong, now)  # out of order
+    assert not rig.controller.push_target(now - 0.05, wrong, now)  # in the past
+    st = rig.controller.buffer.stats
+    assert st.dropped_out_of_order == 1 and st.dropped_past == 1
+    rig.run(1.5)
+    assert np.linalg.norm(rig.arm.read_state().tcp.position - T1[:3, 3]) < 0.002
+
+
+# 9 ------------------------------------------------------------------------------------------
+def test_contact_force_above_threshold_latches_a_stop_without_restart(make_rig):
+    probe = make_rig()
+    p0 = probe.T0[:3, 3]
+    cfg = ControllerConfig(gains=ImpedanceGains(translational_stiffness=(1000.0, 1000.0, 1000.0)),
+                           safety=SafetyConfig(contact_force_threshold=20.0))
+    rig = make_rig(cfg, model=arm_with_wall(x=p0[0] + 0.03, z=(p0[2] - 0.05, p0[2] + 0.06)), with_ft=True)
+    T1 = rig.T0.copy()
+    T1[0, 3] += 0.12
+    rows, probe_fn = rig.record()
+    tau0 = rig.controller.tau_prev.copy()
+    rig.run(1.5, planner=rig.hold_planner(T1), on_tick=probe_fn)
+    fault = rig.controller.latch.fault
+    assert fault is not None and fault.kind == "contact_force"
+    assert rig.controller.mode is Mode.FAULT and rows[-1][4] == "fault"
+    assert rig.refused > 0  # the planner's targets are refused while latched: no automatic restart
+    assert max_dtau([(r[1], None) for r in rows], tau0) <= STEP
+    i = [r[4] for r in rows].index("fault")
+    assert rows[i][0] == pytest.approx(fault.t)
+    with pytest.raises(SafetyViolationError):
+        rig.controller.push_target(rig.clock.now() + 0.1, T1, rig.clock.now())
+
+
+# 10 (the controller's side: F/T frames freeze) -----------------------------------------------
+def test_frozen_ft_marked_stale_within_3_periods_and_motion_holds(make_rig):
+    rig = make_rig(with_ft=True)
+    T1 = rig.T0.copy()
+    T1[0, 3] += 0.1
+    rig.run(0.1, planner=rig.hold_planner(T1))
+    assert rig.controller.mode is Mode.TRACK
+    rig.ft.frozen = True
+    rows, probe = rig.record()
+    rig.run(0.5, planner=rig.hold_planner(T1), on_tick=probe)
+    modes = [r[4] for r in rows]
+    assert modes[:3].count("hold") >= 1 and set(modes[3:]) == {"hold"}
+    assert rig.controller.stats.ft_stale_ticks >= 497
+    x_hold = rows[-1][3][0]
+    rig.ft.frozen = False
+    rig.run(1.5, planner=rig.hold_planner(T1))
+    assert rig.controller.mode is Mode.TRACK
+    assert rig.arm.read_state().tcp.position[0] > x_hold + 0.02  # moves again once the data is fresh
+
+
+# 12 -----------------------------------------------------------------------------------------
+class BrokenBuffer:
+    """Wraps the real trajectory buffer; its ``sample`` raises from a given time on."""
+
+    def __init__(self, inner, fail_at: float) -> None:
+        self.inner, self.fail_at = inner, fail_at
+
+    def sample(self, now):
+        if now >= self.fail_at:
+            raise RuntimeError("interpolation blew up")
+        return self.inner.sample(now)
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+def test_exception_in_the_controller_holds_within_one_tick_and_the_loop_lives(make_rig):
+    rig = make_rig()
+    T1 = rig.T0.copy()
+    T1[0, 3] += 0.05
+    rig.controller.buffer = BrokenBuffer(rig.controller.buffer, fail_at=0.3)
+    rows, probe = rig.record()
+    tau0 = rig.controller.tau_prev.copy()
+    rig.run(1.5, planner=rig.hold_planner(T1), on_tick=probe)
+    t = np.array([r[0] for r in rows])
+    modes = [r[4] for r in rows]
+    first_fault = modes.index("fault")
+    assert t[first_fault] == pytest.approx(0.3)  # the very tick that raised already holds
+    assert rig.controller.stats.exceptions >= 1 and rig.controller.latch.fault.kind == "controller_exception"
+    assert len(rows) == 1500  # the loop kept ticking
+    assert max_dtau([(r[1], None) for r in rows], tau0) <= STEP
+    p = np.array([r[3] for r in rows[first_fault + 300:]])
+    assert np.linalg.norm(p - p[0], axis=1).max() < 0.005  # held
+    assert np.abs(rows[-1][2] - rows[first_fault + 300][2]).max() < 0.01
+
+
+def test_exception_in_the_model_itself_keeps_the_last_torque(make_rig):
+    rig = make_rig()
+    rig.run(0.1)
+
+    class BrokenModel:
+        def __init__(self, inner):
+            self.inner = inner
+
+        def compute(self, q, dq):
+            raise FloatingPointError("model failed")
+
+        def __getattr__(self, name):
+            return getattr(self.inner, name)
+
+    tau_before = rig.controller.tau_prev.copy()
+    rig.controller.model = BrokenModel(rig.controller.model)
+    rows, probe = rig.record()
+    rig.run(0.05, on_tick=probe)
+    assert len(rows) == 50 and all(r[4] == "fault" for r in rows)
+    np.testing.assert_allclose(rows[-1][1], tau_before)
+
+
+# 13 -----------------------------------------------------------------------------------------
+def test_joint_limit_approach_is_repelled_and_crossing_latches(make_rig, panda_model):
+    rig = make_rig()
+    q = rig.arm.read_state().joints.q.copy()
+    q[0] = panda_model.q_max[0] - 0.3
+    dq = np.zeros(7)
+    dq[0] = 1.5  # heading for the limit at 1.5 rad/s
+    rig.arm.set_joint_positions(q, dq)
+    rig.loop.start_controller()
+    rig.controller.impedance.posture[0] = panda_model.q_max[0] + 0.5  # the posture even pulls outwards
+    rows, probe = rig.record()
+    rig.run(1.0, on_tick=probe)
+    q1 = np.array([r[2][0] for r in rows])
+    assert q1.max() <= panda_model.q_max[0]  # soft repulsion + QP: not even the hard limit is reached
+    assert q1.max() > panda_model.q_max[0] - rig.controller.config.safety.joint_soft_margin  # it got close
+    assert rig.controller.latch.fault is None
+    # crossing (teleported beyond the limit) latches, and the hold pulls the joint back inside
+    q = rig.arm.read_state().joints.q.copy()
+    q[0] = panda_model.q_max[0] + 0.05
+    rig.arm.set_joint_positions(q)
+    rig.run(1.0)
+    assert rig.controller.latch.fault.kind == "joint_limit"
+    assert rig.arm.read_state().joints.q[0] < panda_model.q_max[0]
+
+
+def test_workspace_target_clipped_and_leaving_the_box_latches(make_rig):
+    rig = make_rig()
+    z0 = rig.T0[2, 3]
+    rig2 = make_rig(safety(workspace_max=(0.9, 0.9, z0 + 0.05)))
+    up = rig2.T0.copy()
+    up[2, 3] += 0.3
+    rig2.run(2.0, planner=rig2.hold_planner(up))
+    assert rig2.arm.read_state().tcp.position[2] == pytest.approx(z0 + 0.05, abs=0.003)  # clipped target
+    assert rig2.controller.latch.fault is None
+    rig3 = make_rig(safety(workspace_max=(0.9, 0.9, z0 - 0.05)))  # already outside by 5 cm
+    rig3.run(0.002)
+    assert rig3.controller.latch.fault.kind == "workspace" and rig3.controller.mode is Mode.FAULT
+    del rig
+
+
+# 14 -----------------------------------------------------------------------------------------
+def test_recovery_explicit_bounded_and_resets_target_to_current_pose(make_rig, panda_model):
+    rig = make_rig(safety(max_recover_attempts=2))
+    q = rig.arm.read_state().joints.q.copy()
+    q[0] = panda_model.q_max[0] + 0.05
+    rig.arm.set_joint_positions(q)
+    rig.run(0.002)
+    ctl = rig.controller
+    assert ctl.latch.latched
+    with pytest.raises(SafetyViolationError, match="still joint joint1"):
+        ctl.recover(rig.clock.now())  # still beyond the limit: attempt 1 of 2
+    rig.run(2.0)  # the hold brings it back inside; nothing restarts by itself
+    assert ctl.mode is Mode.FAULT
+    ctl.recover(rig.clock.now())
+    assert ctl.mode is Mode.TRACK and ctl.latch.fault is None
+    now = rig.clock.now()
+    np.testing.assert_allclose(ctl.buffer.sample(now)[:3, 3], rig.arm.read_state().tcp.position, atol=1e-9)
+    rig.run(0.05)
+    assert ctl.mode is Mode.TRACK and ctl.latch.recoveries == 1
+    assert ctl.push_target(rig.clock.now() + 0.1, rig.T0, rig.clock.now())
+    # bounded: a new fault, two failed attempts, then it stays latched even once cleared
+    q = rig.arm.read_state().joints.q.copy()
+    q[0] = panda_model.q_max[0] + 0.05
+    rig.arm.set_joint_positions(q)
+    rig.run(0.002)
+    for _ in range(2):
+        with pytest.raises(SafetyViolationError, match="still"):
+            ctl.recover(rig.clock.now())
+    rig.run(2.0)
+    with pytest.raises(SafetyViolationError, match="attempts used"):
+        ctl.recover(rig.clock.now())
+    assert ctl.latch.latched
