@@ -72,8 +72,8 @@ class Rig:
 
 
 def make_rig(bundle: PolicyBundle, name: str = "lag", *, config: PlannerConfig | None = None, sink=None,
-             ft_stop_at: float = np.inf, camera_freeze_at: float = np.inf) -> Rig:
-    clock = VirtualClock()
+             clock: VirtualClock | None = None, ft_stop_at: float = np.inf, camera_freeze_at: float = np.inf) -> Rig:
+    clock = VirtualClock() if clock is None else clock
     arm, ft, cam = ScriptedArm(clock), ScriptedFT(clock, ft_stop_at), ScriptedCamera(clock, camera_freeze_at)
     for d in (arm, ft, cam):
         d.connect()
