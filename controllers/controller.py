@@ -7,7 +7,8 @@ One tick (:meth:`ImpedanceController.step`), all in the loop's time ``now`` (s):
    contact reflex on the F/T force, F/T freshness; planner watchdog;
 3. by mode: TRACK samples the trajectory buffer and shapes it (workspace clip, TCP
    speed limit) for the impedance law; HOLD keeps the shaped target (F/T stale, or the
-   planner silent for ``watchdog_hold_after``); STOP (planner silent for
+   planner silent for ``watchdog_hold_after``: no waypoint arrived and the newest one's
+   time has passed); STOP (planner silent for
    ``watchdog_stop_after``, a damped stop) and FAULT (latched) switch to the joint-space
    hold controller at the configuration where they began (kept inside the soft joint
    limits), independent of the Cartesian gains;
@@ -283,7 +284,8 @@ class ImpedanceController:
         if self.latch.latched:
             mode = Mode.FAULT
         else:
-            silent = now - self.buffer.last_arrival
+            # Silent = no new waypoint arrived and the queued trajectory has run out.
+            silent = now - max(self.buffer.last_arrival, self.buffer.last_push_time)
             if silent > cfg.watchdog_stop_after:
                 if self._mode is not Mode.STOP:
                     self.stats.watchdog_stops += 1

@@ -114,6 +114,9 @@ class ControlLoop:
         self._thread: threading.Thread | None = None
         self._stop = threading.Event()
         self.error: BaseException | None = None
+        #: optional ``before_tick(loop, now)`` / ``after_tick(loop, now, state, out)`` hooks
+        #: (e.g. :class:`controllers.ipc.LoopBridge` for targets/state in shared memory)
+        self.bridge = None
 
     # ---------------------------------------------------------------- one tick
     def start_controller(self) -> None:
@@ -145,6 +148,8 @@ class ControlLoop:
         except DeviceError:
             self.io_errors += 1
             return None
+        if self.bridge is not None:
+            self.bridge.before_tick(self, now)
         wrench = self._read_wrench()
         t_ctl = time.perf_counter()
         out = self.controller.step(state, now, wrench, missed)
@@ -160,6 +165,8 @@ class ControlLoop:
         self._last_cmd_wall = t_end
         self._tick.add((t_end - t_start) * 1e6)
         self.last_output = out
+        if self.bridge is not None:
+            self.bridge.after_tick(self, now, state, out)
         return out
 
     def component(self, name: str = "control_loop") -> Component:

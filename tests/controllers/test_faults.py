@@ -122,7 +122,7 @@ def test_silent_planner_hold_then_damped_stop_with_small_drift(make_rig):
     modes = [r[4] for r in rows]
     t = np.array([r[0] for r in rows])
     first = {m: t[modes.index(m)] for m in ("hold", "stop")}
-    last_push = 0.28  # the planner runs every 20 ms
+    last_push = 0.28 + 0.02  # the last waypoint: sent at 0.28 s (planner every 20 ms), stamped 20 ms ahead
     assert last_push + 0.1 < first["hold"] <= last_push + 0.1 + 0.0015
     assert last_push + 0.5 < first["stop"] <= last_push + 0.5 + 0.0015
     assert modes[-1] == "stop" and rig.controller.stats.watchdog_stops == 1
