@@ -23,7 +23,7 @@ from dataclasses import asdict, dataclass
 from lag_hw.buffers import LatestValue
 from lag_hw.errors import ConfigurationError
 from lag_hw.executors import Component
-from policies.composer import FusionConfig, VisionCache
+from policies.composer import VisionCache
 from policies.planners.baselines import SyncWorker, VisionOnlyWorker
 from policies.planners.bundle import PolicyBundle
 from policies.planners.config import PLANNER_NAMES, PlannerConfig
