@@ -164,7 +164,11 @@ class ImpedanceController:
 
     # ---------------------------------------------------------------- the tick
     def step(self, state: ArmState, now: float, wrench: WrenchSample | None = None, missed: int = 0) -> ControlOutput:
-        """Torques for this tick. ``missed``: control periods skipped since the previous tick."""
+        """Torques for this tick at loop time ``now`` (s).
+
+        wrench: the newest F/T sample if it is fresh (at most ``ft_max_age`` old on the
+        sensor's clock), else None. missed: control periods skipped since the previous tick.
+        """
         with self._lock:
             self.stats.ticks += 1
             qp_used = False
@@ -245,9 +249,11 @@ class ImpedanceController:
             self._consecutive_misses = 0
 
     def _check_ft(self, wrench: WrenchSample | None, now: float) -> None:
+        # Freshness is judged by the caller on the sensor's own clock (ControlLoop reads
+        # ForceTorqueSensor.read_latest(ft_max_age)): a simulated sensor stamps sim time.
         cfg = self.config.safety
         self._wrench = wrench
-        fresh = wrench is not None and wrench.valid and (now - wrench.t) <= cfg.ft_max_age
+        fresh = wrench is not None and wrench.valid
         self._ft_fresh = fresh or not self.expects_ft
         if self.expects_ft and not fresh:
             self.stats.ft_stale_ticks += 1

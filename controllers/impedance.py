@@ -126,12 +126,14 @@ class CartesianImpedance:
         return np.concatenate([e_p, e_r])
 
     def compensation_torque(self, terms: ModelTerms) -> Array:
-        tau = np.zeros_like(terms.gravity)
-        if self.compensation.gravity:
-            tau += terms.gravity
-        if self.compensation.coriolis:
-            tau += terms.bias - terms.gravity
-        return tau
+        g, c = self.compensation.gravity, self.compensation.coriolis
+        if g and c:
+            return terms.bias
+        if g:
+            return terms.gravity
+        if c:
+            return terms.bias - terms.gravity
+        return np.zeros_like(terms.gravity)
 
     def step(self, terms: ModelTerms, T_target: Array, dt: float,
              speed_limits: tuple[float, float] | None = None) -> Array:

@@ -89,7 +89,8 @@ class RobotModel:
         self._lower = np.tril_indices(self.n, -1)
         # Older bindings fill only the upper triangle of crba / computeMinverse; check once.
         q_test = np.clip(np.linspace(0.1, 0.7, self.n), self.q_min, self.q_max)
-        M_test = np.array(pin.crba(model, self.data, q_test))
+        pin.computeAllTerms(model, self.data, q_test, np.zeros(self.n))
+        M_test = np.array(self.data.M)
         Minv_test = np.array(pin.computeMinverse(model, self.data, q_test))
         self._symmetrize = not (np.array_equal(M_test, M_test.T) and np.array_equal(Minv_test, Minv_test.T))
 
@@ -110,15 +111,15 @@ class RobotModel:
         """Every term at (q (n,) rad, dq (n,) rad/s) in one pass (about 10 us)."""
         pin, m, d = self._pin, self.model, self.data
         q, dq = self._check(q), self._check(dq, "dq")
-        pin.computeJointJacobians(m, d, q)  # also does forward kinematics
+        pin.computeAllTerms(m, d, q, dq)  # kinematics, joint Jacobians, M (crba), nle, g
         pin.updateFramePlacements(m, d)
         J = pin.getFrameJacobian(m, d, self._tcp_id, self._lwa).copy()
-        M = pin.crba(m, d, q).copy()
+        M = d.M.copy()
         Minv = pin.computeMinverse(m, d, q).copy()
         if self._symmetrize:
             M, Minv = self._sym(M), self._sym(Minv)
-        bias = pin.nonLinearEffects(m, d, q, dq).copy()
-        gravity = pin.computeGeneralizedGravity(m, d, q).copy()
+        bias = d.nle.copy()
+        gravity = d.g.copy()
         T = d.oMf[self._tcp_id].homogeneous
         return ModelTerms(q=q.copy(), dq=dq.copy(), T_base_tcp=T, J=J, M=M, Minv=Minv, bias=bias, gravity=gravity)
 

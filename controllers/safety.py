@@ -53,7 +53,7 @@ class TargetShaper:
         max_step = self.config.max_tcp_speed * dt
         p = p_goal if n <= max_step else self.T[:3, 3] + dp * (max_step / n)
         R = T_raw[:3, :3]
-        if not np.array_equal(R, self.T[:3, :3]):
+        if not (R == self.T[:3, :3]).all():
             w = so3_log(R @ self.T[:3, :3].T)
             th = math.sqrt(float(w @ w))
             max_rot = self.config.max_tcp_angular_speed * dt
@@ -70,6 +70,8 @@ class TargetShaper:
 def joint_limit_repulsion(q: Array, dq: Array, q_min: Array, q_max: Array, config: SafetyConfig) -> Array:
     """Soft-zone torque (n,) N m: k (depth into the zone) away from the limit, minus damping in the zone."""
     m = config.joint_soft_margin
+    if ((q > q_min + m) & (q < q_max - m)).all():
+        return np.zeros_like(q)  # the common case: no joint in a soft zone
     depth_lo = np.maximum((q_min + m) - q, 0.0)
     depth_hi = np.maximum(q - (q_max - m), 0.0)
     in_zone = (depth_lo > 0) | (depth_hi > 0)

@@ -9,7 +9,7 @@ physics by one control period (``step_on_command`` lockstep, like ``MujocoArm``)
 The model may be any MJCF that contains the arm (e.g. the arm plus a wall built with
 :func:`arm_with_wall`); joints are looked up by name, the F/T wrench is read from the
 ``force``/``torque`` sensors on the F/T site (wrench the tool applies to the sensor,
-site frame, as MuJoCo reports it).
+site frame, the sign convention of ``drivers.mujoco.ft``).
 """
 
 from __future__ import annotations
@@ -136,10 +136,11 @@ class SimArm(Arm):
         mujoco.mj_forward(self.m, self.d)
 
     def wrench(self) -> WrenchSample:
-        """F/T reading now (the wrench the tool applies to the sensor, site frame)."""
+        """F/T reading now: the wrench the tool applies to the sensor, site frame (as
+        ``drivers.mujoco.ft``; MuJoCo's sensors report the opposite, hence the sign)."""
         s = self.d.sensordata
-        return WrenchSample(t=float(self.d.time), force=s[self.f_adr:self.f_adr + 3].copy(),
-                            torque=s[self.t_adr:self.t_adr + 3].copy(), frame=self.ft_site_name)
+        return WrenchSample(t=float(self.d.time), force=-s[self.f_adr:self.f_adr + 3],
+                            torque=-s[self.t_adr:self.t_adr + 3], frame=self.ft_site_name)
 
 
 class SimForceTorque(ForceTorqueSensor):
