@@ -23,6 +23,7 @@ state in first, so it is also meaningful on a hand-placed state without stepping
 from __future__ import annotations
 
 import abc
+import weakref
 from collections.abc import Mapping
 from dataclasses import asdict, dataclass
 from functools import cached_property
@@ -99,7 +100,8 @@ class Task(abc.ABC, Generic[ConfigT, MetricsT]):
             raise ConfigurationError(f"{self.name} task needs a {self.config_model.__name__}, "
                                      f"got {type(config).__name__}")
         self.config: ConfigT = config  # type: ignore[assignment]
-        self._listeners: dict[int, Any] = {}
+        # simulations this task updates from; weak, so a closed simulation is forgotten (an id() could be reused)
+        self._attached: weakref.WeakSet[MujocoSimulation] = weakref.WeakSet()
         #: draws sample_training_placement threw away for being near an evaluation placement
         self.rejected_training_samples = 0
         self.reset_episode()
@@ -179,15 +181,14 @@ class Task(abc.ABC, Generic[ConfigT, MetricsT]):
 
     def attach(self, sim: MujocoSimulation) -> None:
         """Call ``update(sim)`` after every control period of ``sim`` (until ``detach``)."""
-        if id(sim) not in self._listeners:
-            fn = self.update
-            self._listeners[id(sim)] = fn
-            sim.add_step_listener(fn)
+        if sim not in self._attached:
+            self._attached.add(sim)
+            sim.add_step_listener(self.update)
 
     def detach(self, sim: MujocoSimulation) -> None:
-        fn = self._listeners.pop(id(sim), None)
-        if fn is not None:
-            sim.remove_step_listener(fn)
+        if sim in self._attached:
+            self._attached.discard(sim)
+            sim.remove_step_listener(self.update)
 
     def object_pose(self, sim: MujocoSimulation, name: str) -> Pose:
         """Privileged pose ``T_world_object`` (= ``T_base_object``) of a task object (see ``objects``)."""
