@@ -1,0 +1,158 @@
+"""``lag-hw calibrate``: F/T payload + bias identification and camera calibration files.
+
+This module only parses arguments; the work lives in ``calibration/`` (imported
+when a command runs, so ``lag-hw --help`` stays light).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+from lag_hw.errors import ConfigurationError
+
+BACKENDS = ("mujoco",)
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "calibrate", help="calibrate the F/T sensor (payload, bias) or write the camera calibration file",
+        description="Calibration tools. 'ft' identifies the tool's mass, centre of mass and the sensor's force/"
+                    "torque bias from static poses; 'camera' writes the intrinsics and mounting poses of the "
+                    "cameras. Run 'lag-hw calibrate ft --help' or 'lag-hw calibrate camera --help'.")
+    what = p.add_subparsers(dest="target", metavar="TARGET", parser_class=type(p))
+    p.set_defaults(func=lambda args: p.print_help() or 2)
+
+    ft = what.add_parser(
+        "ft", help="identify payload mass, centre of mass and F/T bias from static poses",
+        description="Move the arm through N well-spread static wrist poses (joints 4..7 around the home pose, "
+                    "inside the joint limits, wrist and tool clear of the table), wait until every joint is "
+                    "still, average the F/T reading over a short window, and fit mass m, centre of mass c "
+                    "(sensor frame) and the force/torque bias by least squares (F = m g_s + F0, "
+                    "tau = m c x g_s + T0). Prints the fit, its residuals and condition number and, on the "
+                    "simulation, the errors against the scene file's tool and the configured bias; writes "
+                    "the calibration YAML that CompensatedForceTorque loads.")
+    ft.add_argument("--backend", default="mujoco", help=f"robot backend; valid: {', '.join(BACKENDS)} (default mujoco)")
+    ft.add_argument("--out", type=Path, default=None, metavar="PATH",
+                    help="calibration YAML to write (default: calibration/sim_ft_payload.yaml, the shipped file)")
+    ft.add_argument("--poses", type=int, default=8, metavar="N", help="number of static poses, at least 6 (default 8)")
+    ft.add_argument("--seed", type=int, default=0, help="seed of the pose choice (default 0)")
+    ft.add_argument("--average", type=float, default=0.2, metavar="S",
+                    help="seconds of F/T readings averaged per pose (default 0.2)")
+    ft.add_argument("--settle-speed", type=float, default=1e-3, metavar="RAD_S",
+                    help="a pose counts as static once every joint speed is below this, rad/s (default 0.001)")
+    ft.add_argument("--config", type=Path, default=None,
+                    help="system config YAML whose robot.arm / robot.ft MuJoCo options are used (bias, noise, ...)")
+    ft.add_argument("--bias-force", type=float, nargs=3, default=None, metavar=("FX", "FY", "FZ"),
+                    help="simulated sensor force bias in N (overrides the config's robot.ft bias_force)")
+    ft.add_argument("--bias-torque", type=float, nargs=3, default=None, metavar=("TX", "TY", "TZ"),
+                    help="simulated sensor torque bias in N m (overrides the config's)")
+    ft.add_argument("--noise-force", type=float, default=None, metavar="STD",
+                    help="simulated force noise standard deviation in N (overrides the config's)")
+    ft.add_argument("--noise-torque", type=float, default=None, metavar="STD",
+                    help="simulated torque noise standard deviation in N m (overrides the config's)")
+    ft.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    ft.set_defaults(func=run_ft)
+
+    cam = what.add_parser(
+        "camera", help="write the intrinsics and mounting poses of the cameras",
+        description="Write the camera calibration file (calibration/cameras.py format): for each camera its "
+                    "pinhole intrinsics (fx, fy, cx, cy in px at WIDTH x HEIGHT) and its pose T_parent_camera "
+                    "(optical convention: x right, y down, z forward) relative to its parent ('base', or the "
+                    "link a wrist camera is mounted on). With --backend mujoco the values are what the MuJoCo "
+                    "camera driver reports for the shipped scene.")
+    cam.add_argument("--backend", default="mujoco", help=f"robot backend; valid: {', '.join(BACKENDS)} (default mujoco)")
+    cam.add_argument("--out", type=Path, default=None, metavar="PATH",
+                     help="file to write (default: calibration/sim_cameras.yaml, the shipped file)")
+    cam.add_argument("--camera", action="append", default=None, metavar="NAME",
+                     help="camera to include (repeatable; default: every camera of the scene)")
+    cam.add_argument("--width", type=int, default=320, help="image width in px (default 320)")
+    cam.add_argument("--height", type=int, default=240, help="image height in px (default 240)")
+    cam.add_argument("--json", action="store_true", help="print the result as one JSON object")
+    cam.set_defaults(func=run_camera)
+
+
+def _check_backend(backend: str) -> None:
+    if backend not in BACKENDS:
+        raise ConfigurationError.unknown_name("backend", backend, BACKENDS)
+
+
+def _sim_configs(args: argparse.Namespace):
+    """The MuJoCo arm and F/T options: the config file's (or a private simulation's), then the flags."""
+    from drivers.mujoco.config import MujocoArmConfig, MujocoForceTorqueConfig
+    from lag_hw.config import load_config
+
+    if args.config is not None:
+        robot = load_config(args.config).robot
+        for kind in ("arm", "ft"):
+            spec = getattr(robot, kind)
+            if spec is None or spec.driver != "mujoco":
+                got = "none" if spec is None else repr(spec.driver)
+                raise ConfigurationError(f"--backend mujoco needs MuJoCo devices; robot.{kind}.driver is {got}")
+        arm_cfg, ft_cfg = robot.driver_config("arm"), robot.driver_config("ft")
+    else:
+        arm_cfg = MujocoArmConfig(sim="calibrate-ft")
+        ft_cfg = MujocoForceTorqueConfig(sim="calibrate-ft")
+    update = {k: v for k, v in (("bias_force", args.bias_force), ("bias_torque", args.bias_torque),
+                                ("noise_force_std", args.noise_force), ("noise_torque_std", args.noise_torque))
+              if v is not None}
+    if update:
+        from pydantic import ValidationError
+
+        from lag_hw.registry import format_validation_error
+
+        try:
+            ft_cfg = MujocoForceTorqueConfig.model_validate({**ft_cfg.model_dump(), **update})
+        except ValidationError as exc:
+            raise ConfigurationError("invalid F/T options: " + format_validation_error("ft", exc)) from None
+    return arm_cfg, ft_cfg
+
+
+def run_ft(args: argparse.Namespace) -> int:
+    _check_backend(args.backend)
+    if args.poses < 6:
+        raise ConfigurationError(f"--poses must be at least 6 (10 unknowns, 6 readings per pose, and the poses "
+                                 f"must tilt the sensor about two axes), got {args.poses}")
+    if not args.average > 0:
+        raise ConfigurationError(f"--average must be a positive number of seconds, got {args.average}")
+    if not args.settle_speed > 0:
+        raise ConfigurationError(f"--settle-speed must be a positive speed in rad/s, got {args.settle_speed}")
+    from calibration.ft_procedure import StaticSettings
+    from calibration.sim_ft_calibration import SIM_FT_CALIBRATION, calibrate_sim_ft
+
+    arm_cfg, ft_cfg = _sim_configs(args)
+    report = calibrate_sim_ft(arm_cfg, ft_cfg, n_poses=args.poses, seed=args.seed,
+                              settings=StaticSettings(average_s=args.average, settle_speed=args.settle_speed), out=args.out or SIM_FT_CALIBRATION)
+    if args.json:
+        print(json.dumps(report.as_dict()))
+    else:
+        print(f"lag-hw calibrate ft --backend {args.backend}: done")
+        for line in report.lines():
+            print(f"  {line}")
+    return 0
+
+
+def run_camera(args: argparse.Namespace) -> int:
+    _check_backend(args.backend)
+    if args.width <= 0 or args.height <= 0:
+        raise ConfigurationError(f"--width and --height must be positive, got {args.width} x {args.height}")
+    from calibration.cameras import save_camera_calibration
+    from calibration.mujoco_cameras import SIM_CAMERAS, scene_camera_names, sim_camera_calibrations
+
+    valid = scene_camera_names()
+    for name in args.camera or ():
+        if name not in valid:
+            raise ConfigurationError.unknown_name("camera", name, valid)
+    cams = sim_camera_calibrations(args.camera, width=args.width, height=args.height)
+    out = save_camera_calibration(cams, args.out or SIM_CAMERAS,
+                                  source="MuJoCo scene drivers/mujoco/assets/scene.xml via the MujocoCamera driver "
+                                         "(lag-hw calibrate camera --backend mujoco)")
+    if args.json:
+        print(json.dumps({"out": str(out), "cameras": [c.model_dump(mode="json") for c in cams]}))
+    else:
+        print(f"lag-hw calibrate camera --backend {args.backend}: wrote {out}")
+        for c in cams:
+            print(f"  {c.name:<14} {c.width}x{c.height} px  fx {c.fx:.3f} fy {c.fy:.3f} cx {c.cx:.2f} cy {c.cy:.2f}  "
+                  f"parent {c.parent}  position {[round(c.T_parent_camera[i][3], 4) for i in range(3)]} m")
+    return 0
