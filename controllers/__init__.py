@@ -1,1 +1,35 @@
-"""controllers package of lag-hw."""
+"""Cartesian impedance control of a torque-controlled arm at 1 kHz.
+
+Modules (each one job; heavy imports - pinocchio, osqp, mujoco - happen inside them, never
+at ``import controllers``):
+
+    config      pydantic models: gains, compensation, limits, QP, safety, loop
+    model       RobotModel: Pinocchio model from the arm's MJCF; J, T_base_tcp, M, M^-1, bias, g
+    impedance   CartesianImpedance: tau = J^T (K e - D J dq) + nullspace + compensation; GainRamp
+    qp          TorqueQP: OSQP, torques closest to the impedance torques within torque, rate,
+                joint position and velocity limits (set up once, warm-started)
+    trajectory  TrajectoryBuffer: timestamped absolute poses, lerp + slerp at the loop's time
+    safety      TargetShaper (workspace, TCP speed), soft joint-limit repulsion, TorqueLimiter,
+                FaultLatch (latched faults, explicit bounded recovery)
+    controller  ImpedanceController: the Polymetis-style step(state) -> torques pipeline
+    loop        ControlLoop: the 1 kHz thread (absolute deadlines, SCHED_FIFO when allowed,
+                no catch-up) or a Component for the virtual-time executor
+    ipc         shared memory between the loop's process and planner/recorder/renderer
+                processes (seqlock state block, SPSC waypoint ring, LoopBridge)
+    runner      run_scripted_motion: a scripted motion under the controller (for ``lag-hw run``)
+    bench       ``lag-hw bench control``
+    simarm      a minimal lockstep MuJoCo arm + F/T for the controller's tests
+
+Quick use (simulation, wall clock)::
+
+    from drivers.mujoco.arm import MujocoArm
+    from controllers.runner import run_scripted_motion
+    arm = MujocoArm(); arm.connect()
+    print(run_scripted_motion(arm, seconds=5).as_dict())
+
+A planner in another process::
+
+    ch = ControlChannels.attach("lag")            # the loop's process created it
+    s = ch.read_state()                            # q, dq, tau, T_base_tcp, mode, fault flag
+    ch.waypoints.push(time.monotonic() + 0.02, T)  # absolute TCP target, loop clock
+"""

@@ -212,7 +212,7 @@ class ImpedanceController:
                 self.stats.qp_fallbacks += 1
         else:
             tau = tau_d
-        return self.limiter.apply(tau, self.tau_prev), used
+        return self.limiter.apply(tau, self.tau_prev, (lo, hi)), used
 
     def _hold_torque(self, state: ArmState) -> Array:
         """The hold controller, rate-limited from the last torque; never raises."""

@@ -24,7 +24,7 @@ from numpy.typing import NDArray
 
 from controllers.config import SafetyConfig
 from lag_hw.errors import SafetyViolationError
-from lag_hw.geometry import make_transform, so3_exp, so3_log
+from lag_hw.geometry import so3_exp, so3_log
 
 Array = NDArray[np.float64]
 
@@ -59,7 +59,8 @@ class TargetShaper:
             max_rot = self.config.max_tcp_angular_speed * dt
             if th > max_rot:
                 R = so3_exp(w * (max_rot / th)) @ self.T[:3, :3]
-        self.T = make_transform(R, p)
+        self.T[:3, :3] = R  # in place: no allocation per tick (reset() copies its input)
+        self.T[:3, 3] = p
         return self.T
 
     def inside_workspace(self, p: Array) -> bool:
@@ -91,9 +92,9 @@ class TorqueLimiter:
         hi = np.minimum(self.tau_max, tau_prev + self.max_step)
         return lo, np.maximum(lo, hi)
 
-    def apply(self, tau: Array, tau_prev: Array) -> Array:
-        """Clip tau into the box; non-finite entries keep tau_prev (moved into the box)."""
-        lo, hi = self.bounds(tau_prev)
+    def apply(self, tau: Array, tau_prev: Array, box: tuple[Array, Array] | None = None) -> Array:
+        """Clip tau into the box (default: ``bounds(tau_prev)``); non-finite entries keep tau_prev."""
+        lo, hi = self.bounds(tau_prev) if box is None else box
         safe = np.where(np.isfinite(tau), tau, tau_prev)
         return np.minimum(np.maximum(safe, lo), hi)
 

@@ -122,6 +122,10 @@ class TrajectoryBuffer:
         t1, T1 = self._queue[0]
         span = t1 - self._anchor_t
         s = 1.0 if span <= 0 else min(max((now - self._anchor_t) / span, 0.0), 1.0)
+        if (T1[:3, :3] == self._anchor[:3, :3]).all():  # pure translation: skip the slerp
+            out = T1.copy()
+            out[:3, 3] = (1.0 - s) * self._anchor[:3, 3] + s * T1[:3, 3]
+            return out
         return interpolate_transform(self._anchor, T1, s)
 
     def reset(self, T: ArrayLike | Pose, now: float) -> None:
