@@ -20,6 +20,20 @@ def _connected(task):
 
 
 @pytest.fixture
+def connect():
+    """connect(task) -> a connected MujocoArm on a private simulation of the task's scene (closed after)."""
+    arms = []
+
+    def _connect(task):
+        arms.append(_connected(task))
+        return arms[-1]
+
+    yield _connect
+    for a in arms:
+        a.close()
+
+
+@pytest.fixture
 def flip():
     return make_task("flip")
 

@@ -1,6 +1,6 @@
 """Flip: push a small box across the table to a fixed target block, then tip it over the block's edge.
 
-Scene: ``assets/flip.xml`` (box 5 x 7 x 6 cm, 0.15 kg; target: a 1.5 cm step whose
+Scene: ``assets/flip.xml`` (box 5 x 7 x 7 cm, 0.15 kg; target: a 2 cm step whose
 near face is the plane x = 0.60 m). The box is randomized in x, y, yaw in front
 of the robot, at least 6 cm short of the target, so every episode has a push
 stage; pushing low only stops the box at the step, pushing high tips it onto
