@@ -10,12 +10,13 @@ cannot tell the two apart except by the numbers.
 
 Typical use with a calibration file and the arm's TCP pose as orientation::
 
-    cal = PayloadCalibration.load("calibration/sim_ft_payload.yaml")
-    ft = CompensatedForceTorque(raw_ft, cal, arm_orientation_source(arm))
+    ft = CompensatedForceTorque.from_file(raw_ft, "calibration/sim_ft_payload.yaml", arm_orientation_source(arm))
+    robot = with_compensated_ft(Robot.from_config(cfg.robot), "calibration/sim_ft_payload.yaml")
 """
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -24,6 +25,7 @@ from numpy.typing import ArrayLike, NDArray
 from lag_hw.errors import ConfigurationError
 from lag_hw.geometry import is_rotation
 from lag_hw.interfaces import Arm, ForceTorqueSensor
+from lag_hw.runtime import Robot
 from lag_hw.types import WrenchSample
 
 from calibration.ft_procedure import OrientationSource
@@ -111,3 +113,16 @@ class CompensatedForceTorque(ForceTorqueSensor):
         """The wrapped sensor's newest sample if at most ``max_age`` s old, compensated."""
         self._require_connected()
         return self._check(self._compensated(self.sensor.read_latest(max_age)))
+
+
+def with_compensated_ft(robot: Robot, calibration: str | Path | PayloadCalibration,
+                        R_tcp_sensor: ArrayLike = np.eye(3)) -> Robot:
+    """The same robot with its F/T sensor replaced by the compensated view (orientation from the arm's TCP).
+
+    ``calibration`` is a PayloadCalibration or the path of its YAML file. Call before connecting.
+    """
+    if robot.ft is None:
+        raise ConfigurationError("the robot has no F/T sensor to compensate (robot.ft is null in the config)")
+    cal = calibration if isinstance(calibration, PayloadCalibration) else PayloadCalibration.load(calibration)
+    ft = CompensatedForceTorque(robot.ft, cal, arm_orientation_source(robot.arm, R_tcp_sensor))
+    return dataclasses.replace(robot, ft=ft)

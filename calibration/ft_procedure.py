@@ -74,8 +74,9 @@ class StaticSettings(BaseModel):
 
 @dataclass(frozen=True)
 class StaticReading:
-    """One static pose: joint positions q (n,) rad, mean wrench (6,) [N; N m] in the sensor frame, its
-    per-axis standard deviation (6,), the sensor orientation R_base_sensor (3, 3), sample count, end time t (s)."""
+    """One static pose: measured joint positions q (n,) rad, mean wrench (6,) [N; N m] in the sensor frame,
+    its per-axis standard deviation (6,), the sensor orientation R_base_sensor (3, 3), the number of
+    samples averaged and the time t (s) of the last one."""
 
     q: NDArray[np.float64]
     wrench: NDArray[np.float64]
@@ -115,12 +116,11 @@ def wait_until_static(arm: Arm, positioner: Positioner, settings: StaticSettings
 
 
 def average_wrench(ft: ForceTorqueSensor, positioner: Positioner, orientation: OrientationSource,
-                   settings: StaticSettings) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64], int, float]:
-    """Average distinct F/T samples over ``settings.average_s`` while holding.
+                   q: ArrayLike, settings: StaticSettings) -> StaticReading:
+    """Average distinct F/T samples over ``settings.average_s`` while holding at joint positions ``q`` (n,).
 
-    Returns (mean wrench (6,), std (6,), R_base_sensor (3, 3) at the last sample, sample count, last t).
-    Raises ConfigurationError if the sensor turned by more than ``settings.max_rotation`` in the window
-    (the positioner does not hold the arm still).
+    The reading's orientation is the one at its last sample. Raises ConfigurationError if the
+    sensor turned by more than ``settings.max_rotation`` in the window (the arm is not held still).
     """
     first = ft.read_latest(settings.max_age)
     samples, t_first, t_last = [first.wrench], first.t, first.t
@@ -137,7 +137,8 @@ def average_wrench(ft: ForceTorqueSensor, positioner: Positioner, orientation: O
         raise ConfigurationError(f"the sensor turned {turned * 1e3:.2f} mrad while averaging (max "
                                  f"{settings.max_rotation * 1e3:.2f} mrad): the arm is not held still")
     W = np.stack(samples)
-    return W.mean(axis=0), W.std(axis=0), R_last, len(samples), t_last
+    return StaticReading(q=np.asarray(q, dtype=np.float64).copy(), wrench=W.mean(axis=0), wrench_std=W.std(axis=0),
+                         R_base_sensor=R_last, n_samples=len(samples), t=t_last)
 
 
 def collect_static_readings(arm: Arm, ft: ForceTorqueSensor, positioner: Positioner,
@@ -147,12 +148,9 @@ def collect_static_readings(arm: Arm, ft: ForceTorqueSensor, positioner: Positio
     settings = settings or StaticSettings()
     out = []
     for q in joint_targets:
-        q = np.asarray(q, dtype=np.float64)
-        positioner.move_to(q)
+        positioner.move_to(np.asarray(q, dtype=np.float64))
         wait_until_static(arm, positioner, settings)
-        mean, std, R, n, t = average_wrench(ft, positioner, orientation, settings)
-        out.append(StaticReading(q=arm.read_state().joints.q.copy(), wrench=mean, wrench_std=std,
-                                 R_base_sensor=R, n_samples=n, t=t))
+        out.append(average_wrench(ft, positioner, orientation, arm.read_state().joints.q, settings))
     return tuple(out)
 
 

@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from calibration.ft_procedure import OrientationSource
 from drivers.mujoco import HOME_Q
 from drivers.mujoco.arm import MujocoArm
 from lag_hw.errors import ConfigurationError, InvalidCommandError
@@ -158,7 +159,7 @@ class ClearanceChecker:
         return all(self.config_clear(q0 + (k / n) * (q1 - q0)) for k in range(n + 1))
 
 
-def sensor_orientation_source(arm: MujocoArm, site: str = "ft_sensor"):
+def sensor_orientation_source(arm: MujocoArm, site: str = "ft_sensor") -> OrientationSource:
     """An orientation source ``t -> R_base_sensor`` (3, 3) reading the sensor site of the simulation.
 
     It returns the orientation at the current simulation state whatever ``t`` is: in lockstep the
@@ -212,9 +213,11 @@ def choose_calibration_configs(arm: MujocoArm, n: int, seed: int = 0, clearance:
     span[3:7] = WRIST_OFFSETS[: max(0, min(4, desc.dof - 3))]
     Q = home + rng.uniform(-1.0, 1.0, (candidates, desc.dof)) * span
     Q = Q[np.all((Q >= lo) & (Q <= hi), axis=1)]
+    if not clearance.config_clear(home):
+        raise ConfigurationError(f"the home pose {home.tolist()} is not {clearance.margin} m clear of the scene")
     Q = np.concatenate([home[None], Q])
     Q = Q[[clearance.config_clear(q) and clearance.path_clear(home, q) for q in Q]]
-    if len(Q) < n or not np.allclose(Q[0], home):
+    if len(Q) < n:
         raise ConfigurationError(f"only {len(Q)} clear calibration configurations found for {n} poses; "
                                  "use fewer poses or another seed")
     g_dirs = np.stack([_gravity_direction_in_sensor(clearance, arm, q, site) for q in Q])

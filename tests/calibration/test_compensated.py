@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import drivers.mujoco  # noqa: F401  (MUJOCO_GL=egl before mujoco is imported)
-from calibration.compensated import CompensatedForceTorque, arm_orientation_source
+from calibration.compensated import CompensatedForceTorque, arm_orientation_source, with_compensated_ft
 from calibration.ft_procedure import StaticSettings, wait_until_static
 from calibration.mujoco_ft import (
     ClearanceChecker,
@@ -24,6 +24,7 @@ from drivers.mujoco.arm import MujocoArm
 from drivers.mujoco.config import MujocoArmConfig, MujocoForceTorqueConfig
 from drivers.mujoco.ft import MujocoForceTorque
 from lag_hw.clock import VirtualClock
+from lag_hw.config import parse_config
 from lag_hw.errors import (
     ConfigurationError,
     DeviceNotConnectedError,
@@ -32,6 +33,7 @@ from lag_hw.errors import (
     StaleDataError,
 )
 from lag_hw.interfaces import ForceTorqueSensor
+from lag_hw.runtime import Robot
 from lag_hw.types import WrenchSample
 
 _names = itertools.count()
@@ -100,6 +102,22 @@ def test_an_external_force_on_the_tool_shows_up_in_the_sensor_frame(rig):
     pos.hold(0.05)
     wait_until_static(arm, pos, SETTLE)
     assert np.linalg.norm(ft.read_latest(max_age=0.002).force) < 0.03
+
+
+def test_a_robot_from_config_gets_the_compensated_sensor():
+    cfg = parse_config({"robot": {"arm": {"options": {"sim": "comp-robot"}}, "ft": {"options": {"sim": "comp-robot"}},
+                                  "camera": None}})
+    robot = with_compensated_ft(Robot.from_config(cfg.robot), SIM_FT_CALIBRATION)
+    assert isinstance(robot.ft, CompensatedForceTorque) and isinstance(robot.ft.sensor, MujocoForceTorque)
+    with robot:
+        pos = SimJointPositioner(robot.arm)
+        pos.move_to(np.array([0.0, -0.785398, 0.0, -2.4, -0.8, 1.2, 1.5]))
+        wait_until_static(robot.arm, pos, SETTLE)
+        assert np.linalg.norm(robot.ft.read_latest(max_age=0.002).force) < 0.03
+        assert np.linalg.norm(robot.ft.sensor.read_latest(max_age=0.002).force) > 4.8
+    assert not robot.ft.sensor.is_connected
+    with pytest.raises(ConfigurationError, match="no F/T sensor"):
+        with_compensated_ft(Robot(arm=robot.arm), SIM_FT_CALIBRATION)
 
 
 class ScriptedForceTorque(ForceTorqueSensor):
