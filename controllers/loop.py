@@ -5,7 +5,8 @@ The same :meth:`ControlLoop.tick` runs
 - in wall-clock time, on a dedicated thread (:meth:`start` / :meth:`stop`): absolute
   deadlines ``t0 + k period`` reached by sleeping then spinning the last ``spin_s``
   (``lag_hw.executors.sleep_until``), SCHED_FIFO when the process may use it (quiet
-  fallback otherwise), and no catch-up: after an overrun the next deadline is the
+  fallback otherwise), the objects alive at start frozen out of the cyclic GC
+  (``gc.freeze``: a full collection otherwise stalls a tick for tens of ms), and no catch-up: after an overrun the next deadline is the
   first one still in the future, the skipped periods are counted and passed to the
   controller (K consecutive late ticks latch a safe stop);
 - in virtual time, as a :class:`~lag_hw.executors.Component` (:meth:`component`) of a
@@ -20,6 +21,7 @@ clock (``time.perf_counter``) in both modes; the loop's own notion of time is th
 
 from __future__ import annotations
 
+import gc
 import os
 import threading
 import time
@@ -218,6 +220,10 @@ class ControlLoop:
         if self._thread is not None:
             return
         self.start_controller()
+        # Move every object alive now (modules, models, configs) out of the cyclic GC's reach:
+        # a full collection scanning them stalled single ticks for tens of ms.
+        gc.collect()
+        gc.freeze()
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="lag-hw:control", daemon=True)
         self._thread.start()
