@@ -143,6 +143,8 @@ class LoopConfig(_Model):
     rate_hz: float = Field(1000.0, gt=0.0, le=10000.0)
     spin_s: float = Field(150e-6, ge=0.0, le=0.005)
     realtime_priority: int = Field(80, ge=0, le=99)
+    #: gc.freeze() the process's objects when the thread starts (process-wide; see loop.py)
+    freeze_gc: bool = True
 
     @property
     def period(self) -> float:

@@ -222,8 +222,9 @@ class ControlLoop:
         self.start_controller()
         # Move every object alive now (modules, models, configs) out of the cyclic GC's reach:
         # a full collection scanning them stalled single ticks for tens of ms.
-        gc.collect()
-        gc.freeze()
+        if self.controller.config.loop.freeze_gc:
+            gc.collect()
+            gc.freeze()
         self._stop.clear()
         self._thread = threading.Thread(target=self._run, name="lag-hw:control", daemon=True)
         self._thread.start()
