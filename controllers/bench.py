@@ -22,7 +22,6 @@ import os
 import time
 from pathlib import Path
 
-import numpy as np
 
 from controllers.config import ControllerConfig
 from controllers.controller import ImpedanceController

@@ -333,7 +333,6 @@ def test_workspace_target_clipped_and_leaving_the_box_latches(make_rig):
     rig3 = make_rig(safety(workspace_max=(0.9, 0.9, z0 - 0.05)))  # already outside by 5 cm
     rig3.run(0.002)
     assert rig3.controller.latch.fault.kind == "workspace" and rig3.controller.mode is Mode.FAULT
-    del rig
 
 
 # 14 -----------------------------------------------------------------------------------------
