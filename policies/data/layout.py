@@ -25,6 +25,7 @@ from pathlib import Path
 from typing import IO
 
 import zarr
+from pydantic import ValidationError
 from zarr.storage import LocalStore
 
 from policies.data.errors import (DatasetLockedError, DatasetNotFoundError, NotADatasetError,
@@ -69,8 +70,9 @@ def read_schema(root: Path) -> DatasetSchema:
                                  f"writes version {SCHEMA_VERSION} only (convert it or use a matching lag-hw)")
     try:
         return DatasetSchema.model_validate(header["schema"])
-    except ValueError as exc:
-        raise NotADatasetError(f"dataset {str(root)!r} has an invalid schema in its header: {exc}") from exc
+    except ValidationError as exc:
+        problems = "; ".join(f"{'.'.join(map(str, e['loc']))}: {e['msg']}" for e in exc.errors())
+        raise NotADatasetError(f"dataset {str(root)!r} has an invalid schema in its header: {problems}") from exc
 
 
 def create_or_check(root: Path, schema: DatasetSchema) -> None:
