@@ -29,10 +29,13 @@ def tcp_jacobian(arm: MujocoArm) -> NDArray[np.float64]:
 
 
 def impedance_torque(arm: MujocoArm, p_des: ArrayLike, R_des: NDArray[np.float64] = R_DOWN,
-                     K: float = 400.0, K_rot: float = 30.0) -> NDArray[np.float64]:
+                     K: float = 400.0, K_rot: float = 10.0) -> NDArray[np.float64]:
     """tau (7,) N m = J^T (K e - D v) + bias + nullspace posture pull to HOME_Q, clipped to the limits.
 
     e: tcp position error (clipped to 5 cm) and orientation error so3_log(R_des R^T); D = 2 sqrt(K).
+    K_rot is kept low on purpose: with this law (no inertia shaping) the damping 2 sqrt(K_rot) acts on
+    the light wrist, and at K_rot = 30 N m/rad it made the 1 kHz loop chatter in contact (the ball
+    bounced on the surface with 30 N spikes); at 10 the contact force is steady.
     """
     sim, ix = arm.sim, arm._ix
     d, s = sim.data, sim.id_of("site", "tcp")
@@ -59,6 +62,21 @@ def move_to(arm: MujocoArm, p: ArrayLike, duration: float) -> None:
     for i in range(n):
         s = min(1.0, (i + 1) / (0.8 * n))
         arm.command_torque(impedance_torque(arm, p0 + s * s * (3.0 - 2.0 * s) * (p1 - p0)))
+
+
+def follow(arm: MujocoArm, points: ArrayLike, duration: float) -> None:
+    """Move the impedance target along points (k, 3) m at constant speed, in ``duration`` s.
+
+    The target is continuous from the first point (unlike ``move_to``, which starts from the
+    measured tcp position: in contact that differs from the target by the press depth).
+    """
+    P = np.asarray(points, dtype=np.float64)
+    seg = np.linalg.norm(np.diff(P, axis=0), axis=1)
+    s = np.concatenate([[0.0], np.cumsum(seg)]) / max(seg.sum(), 1e-12)
+    n = max(1, int(round(duration / arm.sim.control_dt)))
+    for u in np.linspace(0.0, 1.0, n):
+        p = np.array([np.interp(u, s, P[:, i]) for i in range(3)])
+        arm.command_torque(impedance_torque(arm, p))
 
 
 def hold(arm: MujocoArm, p: ArrayLike, duration: float) -> None:

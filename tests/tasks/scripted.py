@@ -13,7 +13,7 @@ import numpy as np
 from drivers.mujoco.arm import MujocoArm
 from drivers.mujoco.tasks.flip import FlipTask
 from drivers.mujoco.tasks.polish import PolishCurveTask
-from tests.tasks.helpers import TIP_RADIUS, hold, impedance_torque, move_to, tcp_position
+from tests.tasks.helpers import TIP_RADIUS, follow, hold, impedance_torque, move_to, tcp_position
 
 #: tcp height (m) for the low push: ball centre at 1.8 cm, below the 2 cm step's edge (cannot tip the box)
 LOW_Z = 0.003
@@ -47,13 +47,16 @@ def flip_over_target(arm: MujocoArm, task: FlipTask) -> None:
     hold(arm, [xface - 0.1, b[1], 0.12], 1.5)
 
 
-def polish_along_curve(arm: MujocoArm, task: PolishCurveTask, press: float = 0.015, n: int = 60) -> None:
+def polish_along_curve(arm: MujocoArm, task: PolishCurveTask, press: float = 0.015, n: int = 60,
+                       duration: float = 7.0) -> None:
     """Follow the crest line of the surface with the tool vertical, ``press`` m into the surface."""
     pts, normals = task.curve_path(arm.sim, n=n, phi_max=0.58)
     # vertical tool: the ball touching the surface at p has its centre at p + r n; tcp = centre - r z
     tcp_pts = pts + TIP_RADIUS * normals - [0.0, 0.0, TIP_RADIUS] - press * normals
-    move_to(arm, tcp_pts[0] + [0.0, 0.0, 0.08], 2.0)
-    move_to(arm, tcp_pts[0] + 0.005 * normals[0], 1.0)
-    for p in tcp_pts:
-        move_to(arm, p, 0.12)
+    above = tcp_pts[0] + (press + 0.01) * normals[0]          # 1 cm off the surface
+    move_to(arm, above + [0.0, 0.0, 0.07], 2.0)
+    move_to(arm, above, 1.5)
+    move_to(arm, tcp_pts[0], 1.0)                              # settle into contact slowly: no impact
+    hold(arm, tcp_pts[0], 0.3)
+    follow(arm, tcp_pts, duration)                             # about 2.5 cm/s along the arc
     move_to(arm, tcp_pts[-1] + [0.0, 0.0, 0.08], 1.0)

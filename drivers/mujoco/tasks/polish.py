@@ -129,8 +129,14 @@ class PolishCurveTask(Task[PolishCurveConfig, PolishMetrics]):
 
     def force_erased(self, sim: MujocoSimulation, cells: NDArray[np.bool_] | list[int]) -> None:
         """Mark cells erased by hand (a mask of shape (N,) or a list of indices): tests and debugging."""
-        mask = np.zeros(len(self._erased), dtype=bool)
-        mask[np.asarray(cells)] = True
+        cells = np.asarray(cells)
+        if cells.dtype == bool:
+            if cells.shape != self._erased.shape:
+                raise ValueError(f"erased mask must have shape {self._erased.shape}, got {cells.shape}")
+            mask = cells
+        else:
+            mask = np.zeros(len(self._erased), dtype=bool)
+            mask[cells.astype(np.int64)] = True
         self._erase(sim, mask)
 
     # --- Task hooks ------------------------------------------------------------
