@@ -8,8 +8,6 @@ collection (those use the controller package and the F/T sensor).
 
 from __future__ import annotations
 
-import numpy as np
-
 from drivers.mujoco.arm import MujocoArm
 from drivers.mujoco.tasks.flip import FlipTask
 from drivers.mujoco.tasks.polish import PolishCurveTask

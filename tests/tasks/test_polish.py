@@ -98,3 +98,22 @@ def test_the_ball_tool_can_erase_the_strip_under_impedance_control(connect, poli
     m = polish.metrics(arm.sim)
     assert m.contact and m.score == 1.0 and m.success and m.erased_fraction >= 0.95
     assert polish.done(arm.sim)
+
+
+def test_the_scene_camera_sees_the_erasure(polish_arm, polish):
+    """Erased cells take the surface colour, so the vision policy sees the progress (blue mark pixels)."""
+    from drivers.mujoco.camera import MujocoCamera
+    from drivers.mujoco.config import MujocoCameraConfig
+
+    def mark_pixels(rgb):
+        return int(((rgb[..., 2].astype(int) - rgb[..., 0]) > 80).sum())
+
+    with MujocoCamera(MujocoCameraConfig(sim=polish_arm.config.sim, width=320, height=240)) as cam:
+        before = mark_pixels(cam.read().rgb)
+        polish.force_erased(polish_arm.sim, list(range(15)))           # one row
+        polish_arm.step(60)
+        half = mark_pixels(cam.read().rgb)
+        polish.force_erased(polish_arm.sim, list(range(15, 30)))
+        polish_arm.step(60)
+        after = mark_pixels(cam.read().rgb)
+    assert before > 40 and 0 < half < before and after == 0
