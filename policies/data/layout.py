@@ -5,14 +5,13 @@
     <dataset>/zarr.json              root group, attribute "lag_hw_dataset" = {schema_version, schema}
     <dataset>/episodes/ep_000000/    committed episodes (zarr groups, attribute complete = true)
     <dataset>/partial/ep_000003/     the episode being recorded (or left by a crash)
-    <dataset>/writer.lock            flock()ed by the one live writer
 
 An episode is recorded under ``partial/``; once every array is flushed and its
 attributes (``complete`` last) are written, the directory is renamed into
 ``episodes/``. ``rename(2)`` is atomic, so a reader sees an episode entirely or not
 at all: a recorder killed mid-episode leaves earlier episodes untouched and the
-partial one only under ``partial/``, which the next writer deletes. The lock is an
-``flock`` the kernel drops when its process dies, so a crash never leaves a stale lock.
+partial one only under ``partial/``, which the next writer deletes. One writer at a time:
+it holds an ``flock`` on the dataset directory, which the kernel drops when its process dies.
 """
 
 from __future__ import annotations
@@ -22,7 +21,6 @@ import os
 import re
 import shutil
 from pathlib import Path
-from typing import IO
 
 import zarr
 from pydantic import ValidationError
@@ -34,7 +32,6 @@ from policies.data.schema import HEADER_KEY, SCHEMA_VERSION, DatasetSchema
 
 EPISODES = "episodes"
 PARTIAL = "partial"
-LOCK_FILE = "writer.lock"
 _EPISODE_NAME = re.compile(r"^ep_(\d{6})$")
 
 
@@ -83,8 +80,9 @@ def create_or_check(root: Path, schema: DatasetSchema) -> None:
         if diff:
             raise SchemaMismatchError(f"dataset {str(root)!r} was recorded with another schema; "
                                       f"dataset != writer: " + "; ".join(diff))
-        for sub in (EPISODES, PARTIAL):
-            (root / sub).mkdir(exist_ok=True)
+        for sub in (EPISODES, PARTIAL):  # absent only if a writer died while creating the dataset
+            if not (root / sub / "zarr.json").is_file():
+                zarr.open_group(LocalStore(root), path=sub, mode="a")
         return
     store = LocalStore(root)
     header = {HEADER_KEY: {"schema_version": SCHEMA_VERSION, "schema": schema.model_dump(mode="json")}}
@@ -116,20 +114,29 @@ def remove_partials(root: Path) -> list[str]:
     return names
 
 
-def acquire_writer_lock(root: Path) -> IO[bytes]:
-    """Take the dataset's exclusive writer lock (non-blocking). Keep the returned file open to hold it."""
-    f = open(root / LOCK_FILE, "a+b")  # noqa: SIM115 - the open file *is* the lock
-    try:
-        fcntl.flock(f.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        f.close()
-        raise DatasetLockedError(f"dataset {str(root)!r} is being written by another live process "
-                                 f"(lock {LOCK_FILE} held); one writer per dataset") from None
-    f.seek(0)
-    f.truncate()
-    f.write(f"{os.getpid()}\n".encode())
-    f.flush()
-    return f
+class WriterLock:
+    """Exclusive ``flock`` on the dataset directory itself (no lock file to clutter the zarr hierarchy).
+
+    The kernel drops it when the holding process dies, so a crashed recorder never leaves a stale lock.
+    """
+
+    def __init__(self, root: Path) -> None:
+        self._fd: int | None = os.open(root, os.O_RDONLY | os.O_DIRECTORY)
+        try:
+            fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            self.release()
+            raise DatasetLockedError(f"dataset {str(root)!r} is open in another DatasetWriter (a live process "
+                                     f"holds the directory's flock); one writer per dataset") from None
+
+    def release(self) -> None:
+        if self._fd is not None:
+            os.close(self._fd)  # closing the descriptor releases the flock
+            self._fd = None
+
+    @property
+    def held(self) -> bool:
+        return self._fd is not None
 
 
 def fsync_tree(path: Path) -> None:

@@ -26,11 +26,13 @@ FT_WINDOW_S = 1.0
 FT_WINDOW_RATE_HZ = 100.0
 
 
-def sample_indices(t_stream: ArrayLike, times: ArrayLike, mode: Mode = "previous") -> NDArray[np.intp]:
+def sample_indices(t_stream: ArrayLike, times: ArrayLike, mode: Mode = "previous",
+                   tol_s: float = 1e-9) -> NDArray[np.intp]:
     """Row of a stream with timestamps ``t_stream`` (N,), non-decreasing, for each of ``times`` (...,).
 
-    ``previous``: the last row with t <= time; ``nearest``: the closest row (ties: the earlier).
-    Returns integer indices with the shape of ``times``, clamped to [0, N - 1].
+    ``previous``: the last row with t <= time + tol_s (the slack absorbs float rounding: 0.1 + 0.02 is not
+    exactly 0.12); ``nearest``: the closest row (ties: the earlier). Returns integer indices with the shape
+    of ``times``, clamped to [0, N - 1].
     """
     if mode not in _MODES:
         raise DatasetError(f"unknown lookup mode {mode!r}; valid choices: {', '.join(_MODES)}")
@@ -39,7 +41,7 @@ def sample_indices(t_stream: ArrayLike, times: ArrayLike, mode: Mode = "previous
     if ts.ndim != 1 or ts.shape[0] == 0:
         raise DatasetError(f"cannot look up samples in an empty stream (timestamps of shape {ts.shape})")
     n = ts.shape[0]
-    prev = np.clip(np.searchsorted(ts, q, side="right") - 1, 0, n - 1)
+    prev = np.clip(np.searchsorted(ts, q + tol_s, side="right") - 1, 0, n - 1)
     if mode == "previous":
         return prev
     nxt = np.minimum(prev + 1, n - 1)

@@ -165,7 +165,7 @@ class DatasetWriter:
         self.flush_every_s = flush_every_s
         self.durable = durable
         layout.create_or_check(self.root, schema)
-        self._lock = layout.acquire_writer_lock(self.root)
+        self._lock = layout.WriterLock(self.root)
         #: partial episodes a crashed writer left behind, deleted on open
         self.recovered: list[str] = layout.remove_partials(self.root)
         done = layout.committed(self.root)
@@ -180,7 +180,7 @@ class DatasetWriter:
     @contextmanager
     def episode(self, meta: EpisodeMeta | None = None) -> Iterator[EpisodeWriter]:
         """Open an episode; committed when the block exits normally, discarded if it raises."""
-        if self._lock is None:
+        if not self._lock.held:
             raise RecordingError("this DatasetWriter is closed")
         if self._current is not None:
             raise RecordingError(f"episode {self._current.index} is still open; episodes are recorded one at a time")
@@ -199,9 +199,7 @@ class DatasetWriter:
 
     def close(self) -> None:
         """Release the writer lock (an episode still open is discarded by its ``with`` block, not here)."""
-        if self._lock is not None:
-            self._lock.close()
-            self._lock = None
+        self._lock.release()
 
     def __enter__(self) -> "DatasetWriter":
         return self

@@ -90,7 +90,7 @@ def test_sigkill_mid_episode_keeps_committed_episodes(tmp_path: Path, child_fact
     child.wait_for("committed episode 1")
     child.wait_for("started episode 2")
     child.wait_for("flushed episode 2 rows")  # the partial episode has data on disk, not just an empty group
-    with pytest.raises(DatasetLockedError, match="another live process"):
+    with pytest.raises(DatasetLockedError, match="open in another DatasetWriter"):
         DatasetWriter(path, synthetic.SCHEMA, durable=False)
     assert child.kill() == -signal.SIGKILL
 

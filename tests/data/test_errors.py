@@ -84,6 +84,6 @@ def test_schema_validation_names_the_field() -> None:
 def test_one_writer_per_dataset(tmp_path: Path) -> None:
     path = tmp_path / "d.zarr"
     with DatasetWriter(path, synthetic.SCHEMA, durable=False):
-        with pytest.raises(DatasetLockedError, match="one writer per dataset"):
+        with pytest.raises(DatasetLockedError, match="open in another DatasetWriter.*one writer per dataset"):
             DatasetWriter(path, synthetic.SCHEMA, durable=False)
     DatasetWriter(path, synthetic.SCHEMA, durable=False).close()  # released on close
