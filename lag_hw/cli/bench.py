@@ -13,6 +13,7 @@ BENCHES = {
     "control": ("controllers.bench:bench_control", "1 kHz control loop timing on the MuJoCo backend, with or without load"),
     "ft": ("drivers.can_ft.bench:bench_ft", "CAN F/T samples/s on the virtual bus and emulator-to-reader latency"),
     "policy": ("policies.bench:bench_policy", "policy inference latency: force step, vision encode, LAG step"),
+    "record": ("policies.data.bench:bench_record", "demonstration recorder: per-tick append cost at 1 kHz, flush stalls, commit, read"),
 }
 
 
