@@ -28,7 +28,7 @@ from policies.data.errors import DatasetError
 from policies.data.schema import DatasetSchema, EpisodeMeta
 
 F64 = NDArray[np.float64]
-S = TypeVar("S", bound="_Rows")
+RowsT = TypeVar("RowsT", bound="_Rows")
 
 
 class _Rows:
@@ -39,7 +39,7 @@ class _Rows:
     def __len__(self) -> int:
         return int(self.t.shape[0])
 
-    def take(self: S, idx: NDArray[np.intp]) -> S:
+    def take(self: RowsT, idx: NDArray[np.intp]) -> RowsT:
         """The same stream restricted to rows ``idx`` (any integer index array)."""
         return dataclasses.replace(self, **{f.name: getattr(self, f.name)[idx] for f in dataclasses.fields(self)
                                             if isinstance(getattr(self, f.name), np.ndarray)})

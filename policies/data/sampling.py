@@ -16,7 +16,7 @@ from numpy.typing import ArrayLike, NDArray
 from lag_hw.geometry import transform_wrench
 from policies.actions import ACTION_RATE_HZ, absolute_to_relative, step_times
 from policies.data.errors import DatasetError
-from policies.data.reader import Episode, S, WrenchStream
+from policies.data.reader import Episode, RowsT, WrenchStream
 
 Mode = Literal["previous", "nearest"]
 _MODES = ("previous", "nearest")
@@ -48,7 +48,7 @@ def sample_indices(t_stream: ArrayLike, times: ArrayLike, mode: Mode = "previous
     return np.where(np.abs(ts[nxt] - q) < np.abs(q - ts[prev]), nxt, prev)
 
 
-def stream_at(stream: S, times: ArrayLike, mode: Mode = "previous") -> S:
+def stream_at(stream: RowsT, times: ArrayLike, mode: Mode = "previous") -> RowsT:
     """The rows of an arm, F/T or target stream at ``times`` (T,): same stream type, T rows, ``t`` the sample times."""
     return stream.take(sample_indices(stream.t, np.ravel(times), mode))
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import queue
+import random
 import signal
 import subprocess
 import sys
@@ -126,3 +127,25 @@ def test_sigkill_of_an_appending_recorder(tmp_path: Path, child_factory) -> None
     assert len(ds) == 2 and ds.incomplete() == ["ep_000002"]
     assert_episode_matches(ds.episode(0), 0)
     assert_episode_matches(ds.episode(1), 1)
+
+
+def test_sigkill_at_random_moments_never_corrupts_committed_episodes(tmp_path: Path, child_factory) -> None:
+    """Kill a recorder that commits episodes back to back at random moments (mid-append, mid-flush, mid-commit)."""
+    path = tmp_path / "demos.zarr"
+    rng = random.Random(15)
+    committed = 0
+    for _ in range(3):
+        child = child_factory(path, complete=10_000)
+        child.wait_for("committed episode")
+        time.sleep(rng.uniform(0.0, 0.4))
+        child.kill()
+        ds = Dataset(path)
+        assert len(ds) > committed  # each run committed at least the episode it announced
+        committed = len(ds)
+        assert [i.index for i in ds.episodes()] == list(range(len(ds)))  # committed ones, contiguous
+        for e in range(len(ds)):
+            assert_episode_matches(ds.episode(e), e)
+        assert len(ds.incomplete()) <= 1
+    with DatasetWriter(path, synthetic.SCHEMA, durable=False) as w:
+        assert w.next_index == len(Dataset(path))
+    assert Dataset(path).incomplete() == []
