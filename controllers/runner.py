@@ -23,6 +23,7 @@ from controllers.config import ControllerConfig
 from controllers.controller import ImpedanceController
 from controllers.loop import ControlLoop, LoopStats
 from controllers.model import RobotModel
+from lag_hw.errors import SafetyViolationError
 from lag_hw.interfaces import Arm, ForceTorqueSensor
 
 Array = NDArray[np.float64]
@@ -79,7 +80,10 @@ def run_scripted_motion(arm: Arm, seconds: float = 8.0, ft: ForceTorqueSensor | 
         k = 0
         while loop.clock.now() - t0 < seconds and loop.error is None:
             now = loop.clock.now()
-            ctl.push_target(now + lead, path(now + lead - t0), now)
+            try:
+                ctl.push_target(now + lead, path(now + lead - t0), now)
+            except SafetyViolationError:
+                break  # a latched fault ends the motion; it is reported in the summary
             out = loop.last_output
             if out is not None:
                 worst = max(worst, float(np.linalg.norm(ctl.impedance.last.error[:3]))

@@ -7,7 +7,8 @@ Modules:
     arm         MujocoArm (torque-controlled arm)
     ft          MujocoForceTorque (six-axis F/T at the tool flange)
     camera      MujocoCamera (offscreen RGB-D) with render (the GL thread)
-    demo        the scripted hold-and-move demo behind ``lag-hw run --backend mujoco``
+    video       state recorder (step listener) and after-the-run video rendering
+    tasks       contact-rich tasks (Flip, Polish Curve): scenes, placements, privileged metrics
     bench       ``lag-hw bench sim``
 
 Assets: ``assets/panda.xml`` (the arm alone, the model for Pinocchio) and

@@ -131,6 +131,10 @@ class MujocoArm(Arm):
                     sim.data.qvel[ix.dof] = 0.0
                     sim.data.ctrl[ix.actuators] = 0.0
                     sim.forward()
+            if self.config.hold_on_connect:
+                with sim.lock:
+                    sim.forward()
+                    sim.data.ctrl[ix.actuators] = sim.data.qfrc_bias[ix.dof] / ix.gear
         except BaseException:
             release(sim)
             raise

@@ -65,6 +65,10 @@ class MujocoArmConfig(SimOptions):
     arm_model: the arm-only model reported in ``description.model_path`` (what a
     controller loads); None = the shipped panda.xml with the shipped scene, else
     ``model`` itself.
+    hold_on_connect: at connect the actuators are set to the gravity-holding torque
+    (``qfrc_bias`` at rest), like a real arm whose brakes release under its own
+    holding controller; a torque controller then starts from the reported torque
+    without the arm sagging while its rate limiter ramps up. False: zero torque.
     """
 
     step_on_command: bool = True
@@ -74,6 +78,7 @@ class MujocoArmConfig(SimOptions):
     base_body: str = "link0"
     initial_q: tuple[float, ...] | None = None
     arm_model: Path | None = None
+    hold_on_connect: bool = True
 
     @model_validator(mode="after")
     def _initial_q_matches_joints(self) -> "MujocoArmConfig":

@@ -1,7 +1,8 @@
-"""``lag-hw run``: run the robot. Today: the MuJoCo simulation with a scripted hold-and-move demo.
+"""``lag-hw run``: the main job. The simulated robot under the 1 kHz impedance controller.
 
-This module only parses arguments; the demo lives in ``drivers.mujoco.demo``
-(imported when the command runs, so ``lag-hw --help`` stays light).
+This module only parses arguments; the wiring lives in :mod:`lag_hw.cli.sim_session`
+(no policy) and :mod:`policies.planners.process` (``--policy``: the planner in its own
+process above the loop), both imported when the command runs so ``--help`` stays light.
 """
 
 from __future__ import annotations
@@ -18,19 +19,26 @@ FT_SOURCES = ("sim", "can")
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
-        "run", help="run the (simulated) robot and print a summary",
-        description="Run the robot. With --backend mujoco the simulated arm holds its pose under gravity "
-                    "compensation (joint PD) while tracking a short scripted motion, then prints duration, "
-                    "simulated time, real-time factor and the F/T force range.")
+        "run", help="run the simulated robot under the 1 kHz controller and print a summary",
+        description="Run the robot. With --backend mujoco the simulated arm is driven by the Cartesian impedance "
+                    "controller in its 1 kHz thread (wall clock). Without --policy it tracks a scripted circle; with "
+                    "--policy NAME the LAG-Fusion planner (or a baseline) runs in its own process above the loop. "
+                    "Prints loop timing (cycles, overruns, wake lateness, compute), tracking, F/T range and, with "
+                    "--policy, the planner's query rates.")
     p.add_argument("--backend", default="mujoco", help=f"robot backend; valid: {', '.join(BACKENDS)} (default mujoco)")
-    p.add_argument("--duration", type=float, default=10.0, help="simulated seconds to run (default 10)")
+    p.add_argument("--duration", type=float, default=10.0, help="seconds of wall time to run (default 10)")
     p.add_argument("--config", type=Path, default=None, help="system config YAML (default: the simulated robot)")
     p.add_argument("--seed", type=int, default=None, help="random seed (overrides the config's seed)")
     p.add_argument("--video", type=Path, default=None, metavar="OUT.mp4",
-                   help="write an mp4 rendered from the configured camera (default scene_camera)")
-    p.add_argument("--realtime", action="store_true", help="pace the loop to the wall clock (default: as fast as possible)")
-    p.add_argument("--ft", default="sim", help=f"F/T source; valid: {', '.join(FT_SOURCES)} (can: not available yet)")
-    p.add_argument("--policy", default=None, metavar="NAME", help="policy to run (not available yet)")
+                   help="write an mp4 of the run from the scene camera (rendered after the run, 20 fps)")
+    p.add_argument("--ft", default="sim",
+                   help=f"F/T source; valid: {', '.join(FT_SOURCES)}. 'can' sends the simulated wrench through the "
+                        "ATI Net CAN emulator and the ati_netcan driver on a virtual CAN bus")
+    p.add_argument("--policy", default=None, metavar="NAME",
+                   help="run a planner above the controller: lag, sync, vision_only, force_only, lag_no_rebase, "
+                        "lag_const_weights (random weights unless checkpoints are given)")
+    p.add_argument("--vision-checkpoint", type=Path, default=None, help="vision policy checkpoint directory")
+    p.add_argument("--force-checkpoint", type=Path, default=None, help="force policy checkpoint directory")
     p.add_argument("--json", action="store_true", help="print the summary as one JSON object")
     p.set_defaults(func=run)
 
@@ -40,23 +48,44 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError.unknown_name("backend", args.backend, BACKENDS)
     if args.ft not in FT_SOURCES:
         raise ConfigurationError.unknown_name("F/T source", args.ft, FT_SOURCES)
-    if args.ft == "can":
-        raise ConfigurationError("--ft can is not available yet in 'lag-hw run'; use --ft sim")
-    if args.policy is not None:
-        raise ConfigurationError(f"--policy {args.policy} is not available yet in 'lag-hw run' "
-                                 "(the policy stack is not wired in); run without --policy")
     from lag_hw.config import load_config
 
     config = load_config(args.config)
     if args.seed is not None:
         config = config.model_copy(update={"seed": args.seed})
-    from drivers.mujoco.demo import run_demo
+    if args.policy is None:
+        from lag_hw.cli.sim_session import run_controlled
 
-    summary = run_demo(config, duration=args.duration, video=args.video, realtime=args.realtime)
-    if args.json:
-        print(json.dumps(summary.as_dict()))
+        summary = run_controlled(config, duration=args.duration, ft_source=args.ft, video=args.video)
     else:
-        print(f"lag-hw run --backend {args.backend}: done")
-        for line in summary.lines():
-            print(f"  {line}")
+        from policies.planners.config import PLANNER_NAMES
+
+        if args.policy not in PLANNER_NAMES:
+            raise ConfigurationError.unknown_name("policy", args.policy, PLANNER_NAMES)
+        from policies.planners.process import run_with_planner
+
+        summary = run_with_planner(config, args.policy, seconds=args.duration, seed=config.seed,
+                                   vision_checkpoint=args.vision_checkpoint, force_checkpoint=args.force_checkpoint,
+                                   ft_source=args.ft, video=args.video)
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        print(f"lag-hw run --backend {args.backend}" + (f" --policy {args.policy}" if args.policy else "") + ": done")
+        print(format_summary(summary))
     return 0
+
+
+def format_summary(summary: dict, indent: str = "  ") -> str:
+    """Human-readable nested summary, one 'key: value' per line."""
+    lines: list[str] = []
+
+    def walk(d: dict, depth: int) -> None:
+        for k, v in d.items():
+            if isinstance(v, dict):
+                lines.append(f"{indent * depth}{k}:")
+                walk(v, depth + 1)
+            else:
+                lines.append(f"{indent * depth}{k}: {v}")
+
+    walk(summary, 1)
+    return "\n".join(lines)

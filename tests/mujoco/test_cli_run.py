@@ -1,7 +1,12 @@
-"""``lag-hw run --backend mujoco`` end to end, in a subprocess like a user runs it."""
+"""``lag-hw run --backend mujoco`` end to end, in a subprocess like a user runs it.
+
+The run is wall-clock (the 1 kHz loop thread drives the lockstep simulation), so the
+tests check structure and counts, never speed: a loaded machine may overrun ticks.
+"""
 
 from __future__ import annotations
 
+import json
 import subprocess
 import sys
 
@@ -13,49 +18,67 @@ def lag_hw(*args: str, cwd=None) -> subprocess.CompletedProcess:
                           timeout=300, cwd=cwd)
 
 
-def test_run_prints_a_summary(tmp_path):
-    r = lag_hw("run", "--backend", "mujoco", "--duration", "2")
+def run_json(*args: str) -> dict:
+    r = lag_hw("run", "--backend", "mujoco", *args, "--json")
     assert r.returncode == 0, r.stderr
-    out = r.stdout
-    assert "2.000 s simulated (2000 control steps)" in out
-    assert "real-time factor" in out
-    assert "F/T force" in out and "(2000 samples)" in out
     assert "Traceback" not in r.stderr
+    return json.loads(r.stdout)
+
+
+def test_run_drives_the_sim_with_the_controller_in_its_thread():
+    s = run_json("--duration", "2")
+    loop = s["loop"]
+    assert loop["cycles"] > 0 and loop["realtime"] is True
+    # lockstep: one control period (1 ms) of simulation per loop cycle
+    assert s["sim_time_s"] == pytest.approx(loop["cycles"] * 1e-3, abs=2e-3)
+    assert loop["solver_fallbacks"] >= 0 and s["final_mode"] in ("track", "hold", "stopped")
+    ft = s["ft"]
+    assert ft["samples"] > 0
+    lo, hi = ft["force_norm_range_N"]
+    assert 3.0 < lo <= hi < 8.0  # the 0.5 kg tool's weight (4.9 N) plus the motion's dynamics
+
+
+def test_text_summary_is_readable():
+    r = lag_hw("run", "--duration", "1")
+    assert r.returncode == 0, r.stderr
+    assert "lag-hw run --backend mujoco: done" in r.stdout
+    assert "cycles:" in r.stdout and "wake_late_us:" in r.stdout and "force_norm_range_N:" in r.stdout
+
+
+def test_ft_over_can_runs_the_real_driver_end_to_end():
+    s = run_json("--duration", "1.5", "--ft", "can")
+    assert s["ft_source"] == "can"
+    assert s["can"]["samples"] > 0 and s["can"]["invalid_samples"] == 0
+    lo, hi = s["ft"]["force_norm_range_N"]
+    assert 3.0 < lo <= hi < 8.0  # the same tool weight, now decoded from CAN frames
 
 
 def test_run_with_video_writes_a_playable_mp4(tmp_path):
     imageio = pytest.importorskip("imageio.v2")
     video = tmp_path / "out.mp4"
-    r = lag_hw("run", "--duration", "1", "--video", str(video), "--seed", "3")
-    assert r.returncode == 0, r.stderr
+    s = run_json("--duration", "1", "--video", str(video), "--seed", "3")
     assert video.stat().st_size > 1000
     reader = imageio.get_reader(str(video))
     frames = [f for f in reader]
     reader.close()
-    assert len(frames) == 20  # 1 s at the camera's 20 Hz
+    assert len(frames) == s["video"]["frames"] > 0
+    assert abs(len(frames) - 20 * s["sim_time_s"]) <= 2  # 20 fps of simulated time
     assert frames[0].shape == (240, 320, 3)
     assert frames[0].std() > 5  # not a blank image
 
 
-def test_run_json_summary_from_a_config_file(tmp_path):
-    import json
-
+def test_run_from_a_config_file(tmp_path):
     cfg = tmp_path / "robot.yaml"
     cfg.write_text("seed: 5\nrobot:\n  arm:\n    driver: mujoco\n    options: {physics_dt: 0.0005}\n"
                    "  camera: null\n")
-    r = lag_hw("run", "--duration", "0.5", "--config", str(cfg), "--json")
-    assert r.returncode == 0, r.stderr
-    s = json.loads(r.stdout)
-    assert s["control_steps"] == 500 and s["sim_time_s"] == pytest.approx(0.5)
-    assert s["ft_samples"] == 500
-    assert 4.0 < s["ft_force_norm_range"][0] <= s["ft_force_norm_range"][1] < 8.0
+    s = run_json("--duration", "0.5", "--config", str(cfg))
+    assert s["loop"]["cycles"] > 0 and s["ft"]["samples"] > 0
 
 
 @pytest.mark.parametrize("args, message", [
     (("--backend", "nope"), "lag-hw: error: unknown backend 'nope'; valid choices: mujoco"),
-    (("--ft", "can"), "lag-hw: error: --ft can is not available yet"),
     (("--ft", "usb"), "lag-hw: error: unknown F/T source 'usb'; valid choices: can, sim"),
-    (("--policy", "lag"), "lag-hw: error: --policy lag is not available yet"),
+    (("--policy", "magic"), "lag-hw: error: unknown policy 'magic'; valid choices: force_only, lag"),
     (("--duration", "-1"), "lag-hw: error: duration must be a positive number of seconds"),
     (("--video", "out.avi"), "lag-hw: error: --video must name an .mp4 file"),
     (("--config", "/nonexistent.yaml"), "lag-hw: error: config file '/nonexistent.yaml' does not exist"),
