@@ -1,7 +1,8 @@
 """Cartesian impedance control of a torque-controlled arm at 1 kHz.
 
-Modules (each one job; heavy imports - pinocchio, osqp, mujoco - happen inside them, never
-at ``import controllers``):
+Modules (each one job; heavy imports - pinocchio, osqp - happen inside them, never at
+``import controllers``; nothing here imports ``drivers``: the tests and the bench run the
+controller on ``drivers.mujoco``'s lockstep arm and F/T):
 
     config      pydantic models: gains, compensation, limits, QP, safety, loop
     model       RobotModel: Pinocchio model from the arm's MJCF; J, T_base_tcp, M, M^-1, bias, g
@@ -18,7 +19,6 @@ at ``import controllers``):
                 processes (seqlock state block, SPSC waypoint ring, LoopBridge)
     runner      run_scripted_motion: a scripted motion under the controller (for ``lag-hw run``)
     bench       ``lag-hw bench control``
-    simarm      a minimal lockstep MuJoCo arm + F/T for the controller's tests
 
 Quick use (simulation, wall clock)::
 

@@ -22,7 +22,6 @@ import os
 import time
 from pathlib import Path
 
-
 from controllers.config import ControllerConfig
 from controllers.controller import ImpedanceController
 from controllers.ipc import ControlChannels, LoopBridge
@@ -33,25 +32,19 @@ DEFAULT_SECONDS = 30.0
 
 
 def _make_arm():
-    """The MuJoCo backend's arm + F/T when importable, else the minimal lockstep SimArm."""
-    try:
-        from drivers.mujoco.arm import MujocoArm
-        from drivers.mujoco.config import MujocoArmConfig, MujocoForceTorqueConfig
-        from drivers.mujoco.ft import MujocoForceTorque
+    """The MuJoCo backend's lockstep arm + F/T on the shipped scene (the bench may import drivers;
+    the controller library itself never does)."""
+    from drivers.mujoco.arm import MujocoArm
+    from drivers.mujoco.config import MujocoArmConfig, MujocoForceTorqueConfig
+    from drivers.mujoco.ft import MujocoForceTorque
 
-        arm = MujocoArm(MujocoArmConfig(sim="bench_control", step_on_command=True))
-        ft = MujocoForceTorque(MujocoForceTorqueConfig(sim="bench_control"))
-        arm.connect()
-        ft.connect()
-        return arm, ft, "drivers.mujoco"
-    except ImportError:
-        from controllers.simarm import SimArm, SimForceTorque
-
-        arm = SimArm()
-        arm.connect()
-        ft = SimForceTorque(arm)
-        ft.connect()
-        return arm, ft, "controllers.simarm"
+    arm = MujocoArm(MujocoArmConfig(sim="bench_control", step_on_command=True))
+    ft = MujocoForceTorque(MujocoForceTorqueConfig(sim="bench_control"))
+    arm.connect()
+    ft.connect()
+    with arm.sim.lock:  # start at rest under gravity compensation
+        arm.sim.data.ctrl[:arm.dof] = arm.bias_torque()
+    return arm, ft, "drivers.mujoco"
 
 
 # ---------------------------------------------------------------------------------- load processes
@@ -103,10 +96,7 @@ def _camera_process(prefix: str, stop, stats) -> None:
     os.environ.setdefault("MUJOCO_GL", "egl")
     import mujoco
 
-    try:
-        from drivers.mujoco import SCENE_XML as scene
-    except ImportError:
-        from controllers.simarm import PANDA_XML as scene
+    from drivers.mujoco import SCENE_XML as scene
     m = mujoco.MjModel.from_xml_path(str(scene))
     d = mujoco.MjData(m)
     ch = ControlChannels.attach(prefix)

@@ -116,7 +116,9 @@ class SafetyConfig(_Model):
     joint_limit_tolerance: float = Field(0.01, ge=0.0, le=0.5)
     #: contact reflex: |F| at the F/T sensor above this latches a stop (N); None disables
     contact_force_threshold: float | None = Field(60.0, gt=0.0)
-    ft_max_age: float = Field(0.003, gt=0.0, le=1.0)
+    #: an F/T sample older than this is stale (s): 2.5 periods at 1 kHz, so the tick at which
+    #: the newest sample is 3 periods old already holds (a half-period margin for rounding)
+    ft_max_age: float = Field(0.0025, gt=0.0, le=1.0)
     #: planner watchdog: hold the last target after ``hold_after`` s without a new target,
     #: and bring the arm to a damped stop at its current pose after ``stop_after`` s
     watchdog_hold_after: float = Field(0.1, gt=0.0)

@@ -200,6 +200,8 @@ class ImpedanceController:
         elif mode is Mode.HOLD:
             tau_d = self.impedance.step(terms, self.shaper.T, self.dt, speed)
         else:
+            # The gain ramp runs on time, whatever the mode: requested gains arrive after ramp_time.
+            self.impedance.gains.advance(self.dt)
             tau_d = self.impedance.hold_torque(terms, self._hold_q, cfg.hold_stiffness)
         tau_d = tau_d + joint_limit_repulsion(q, dq, self.q_min, self.q_max, cfg)
         lo, hi = self.limiter.bounds(self.tau_prev)

@@ -161,7 +161,7 @@ class CartesianImpedance:
         e = self.task_error(terms.T_base_tcp, T_target)
         F = K * e - D * v
         if speed_limits is not None:
-            F += self._speed_barrier(v, D, speed_limits)
+            F += self._speed_barrier(v, D, speed_limits, dt * Lambda_inv.diagonal())
         tau_task = J.T @ F
         tau0 = k_ns * (self.posture - terms.q) - 2.0 * math.sqrt(k_ns) * terms.dq
         # N tau0 = tau0 - J^T Jbar^T tau0, Jbar^T = Lambda J M^-1 (M^-1 symmetric)
@@ -172,11 +172,14 @@ class CartesianImpedance:
         return tau_task + tau_ns + self.compensation_torque(terms)
 
     @staticmethod
-    def _speed_barrier(v: Array, D: Array, limits: tuple[float, float]) -> Array:
+    def _speed_barrier(v: Array, D: Array, limits: tuple[float, float], dt_Linv: Array) -> Array:
         """-B (|v| - v_max) v/|v| for the translational and rotational parts above their limits.
 
         B is ``_BARRIER_GAIN`` times the largest damping of that part (N s/m, N m s/rad), which
-        starts 5 % below the limit so the measured speed stays at or under it.
+        starts 5 % below the limit so the measured speed stays at or under it. Like the
+        impedance damping, B is capped for discrete-time stability: B dt trace(Lambda^-1 of
+        the part) <= 1 (``dt_Linv`` = dt diag(Lambda^-1), (6,)); a larger barrier rang in a
+        limit cycle around the limit (a 90 deg turn at 1 rad/s peaked at 1.3 rad/s).
         """
         F = np.zeros(6)
         for sl, v_max in ((slice(0, 3), limits[0]), (slice(3, 6), limits[1])):
@@ -184,7 +187,8 @@ class CartesianImpedance:
             speed = math.sqrt(float(vs @ vs))
             onset = 0.95 * v_max
             if speed > onset:
-                F[sl] = -_BARRIER_GAIN * float(D[sl].max()) * (speed - onset) * vs / speed
+                B = min(_BARRIER_GAIN * float(D[sl].max()), 1.0 / max(float(dt_Linv[sl].sum()), 1e-12))
+                F[sl] = -B * (speed - onset) * vs / speed
         return F
 
     def hold_torque(self, terms: ModelTerms, q_hold: Array, stiffness: float) -> Array:

@@ -1,7 +1,9 @@
-"""Fixtures for the controller tests: the Panda model, a lockstep sim arm, a controller and its loop.
+"""Fixtures for the controller tests: the Panda model, the MuJoCo driver's arm and F/T in
+lockstep, a controller and its loop.
 
-Everything runs in virtual time (VirtualClock), one physics period per control tick, so
-every test is deterministic and independent of the machine's speed.
+Everything runs in virtual time (VirtualClock), one physics period per control tick
+(``step_on_command``, 1 ms physics in the scenes under ``assets/``), so every test is
+deterministic and independent of the machine's speed.
 """
 
 from __future__ import annotations
@@ -15,23 +17,27 @@ from controllers.config import ControllerConfig
 from controllers.controller import ImpedanceController
 from controllers.loop import ControlLoop
 from controllers.model import RobotModel
-from controllers.simarm import PANDA_XML, SimArm, SimForceTorque
+from drivers.mujoco import ARM_XML
+from drivers.mujoco.arm import MujocoArm
+from drivers.mujoco.config import MujocoForceTorqueConfig
 from lag_hw.clock import VirtualClock
 from lag_hw.errors import SafetyViolationError
 from lag_hw.executors import FunctionComponent, VirtualTimeExecutor
+from lag_hw.types import WrenchSample
+from tests.controllers.mujoco_rig import FREE_XML, FreezableForceTorque, arm_config, hold_gravity
 
 
 @pytest.fixture(scope="session")
 def panda_model() -> RobotModel:
-    return RobotModel(PANDA_XML, tcp_frame="tcp", ft_frame="ft_sensor")
+    return RobotModel(ARM_XML, tcp_frame="tcp", ft_frame="ft_sensor")
 
 
 @dataclass
 class Rig:
-    """A controller driving the sim arm in virtual time."""
+    """A controller driving the MuJoCo arm in virtual time."""
 
-    arm: SimArm
-    ft: SimForceTorque | None
+    arm: MujocoArm
+    ft: FreezableForceTorque | None
     controller: ImpedanceController
     loop: ControlLoop
     clock: VirtualClock
@@ -39,7 +45,11 @@ class Rig:
     @property
     def T0(self) -> np.ndarray:
         """The TCP pose at start (4, 4)."""
-        return self.controller.buffer.sample(0.0) if self._T0 is None else self._T0
+        return self._T0
+
+    def wrench(self) -> WrenchSample:
+        """The F/T sensor's newest sample (published by the last physics step)."""
+        return self.ft.read_latest(max_age=1.0)
 
     def run(self, seconds: float, planner=None, planner_period: float = 0.02, on_tick=None) -> None:
         """Run the loop for ``seconds`` of virtual time, with an optional planner callback
@@ -84,12 +94,20 @@ class Rig:
 
 @pytest.fixture
 def make_rig(panda_model):
-    def make(config: ControllerConfig | None = None, model=None, with_ft: bool = False, q0=None) -> Rig:
-        arm = SimArm(model) if q0 is None else SimArm(model, initial_q=q0)
+    devices: list = []
+
+    def make(config: ControllerConfig | None = None, scene=FREE_XML, with_ft: bool = False,
+             q0=None) -> Rig:
+        cfg = arm_config(scene, q0)
+        arm = MujocoArm(cfg)
         arm.connect()
-        ft = SimForceTorque(arm) if with_ft else None
-        if ft is not None:
+        devices.append(arm)
+        hold_gravity(arm)
+        ft = None
+        if with_ft:
+            ft = FreezableForceTorque(MujocoForceTorqueConfig(sim=cfg.sim))
             ft.connect()
+            devices.append(ft)
         ctl = ImpedanceController(panda_model, arm.description, config or ControllerConfig(), expects_ft=with_ft)
         clock = VirtualClock()
         loop = ControlLoop(arm, ctl, ft=ft, clock=clock)
@@ -98,4 +116,6 @@ def make_rig(panda_model):
         rig._T0 = ctl.buffer.sample(0.0).copy()
         return rig
 
-    return make
+    yield make
+    for dev in reversed(devices):
+        dev.close()

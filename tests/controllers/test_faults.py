@@ -13,9 +13,10 @@ import pytest
 
 from controllers.config import ControllerConfig, ImpedanceGains, SafetyConfig
 from controllers.controller import Mode
-from controllers.simarm import SimArm, arm_with_wall
+from drivers.mujoco.arm import MujocoArm
 from lag_hw.errors import ConfigurationError, InvalidCommandError, SafetyViolationError
 from lag_hw.geometry import make_transform, rotation_angle, so3_exp
+from tests.controllers.mujoco_rig import WALL_XML, arm_config, hold_gravity
 
 STEP = 1.0 + 1e-9  # N m per 1 ms tick
 
@@ -66,11 +67,11 @@ def test_overruns_counted_rate_limit_holds_and_consecutive_misses_latch(make_rig
     assert max_dtau(rows, tau1) <= STEP
 
 
-class StallingArm(SimArm):
+class StallingArm(MujocoArm):
     """Sleeps ``stall_s`` inside the given command numbers: a real overrun of the wall-clock loop."""
 
     def __init__(self, stall_at: set[int], stall_s: float) -> None:
-        super().__init__()
+        super().__init__(arm_config())
         self.stall_at, self.stall_s, self.commands = stall_at, stall_s, 0
         self.applied: list[np.ndarray] = []
 
@@ -89,13 +90,17 @@ def test_wall_clock_overrun_skips_ticks_without_catch_up(panda_model):
     stalls = {200, 400, 600}
     arm = StallingArm(stalls, 0.004)
     arm.connect()
-    ctl = ImpedanceController(panda_model, arm.description, safety(max_consecutive_misses=1000))
-    loop = ControlLoop(arm, ctl)
-    t0 = time.perf_counter()
-    loop.start()
-    while arm.commands < 800 and time.perf_counter() - t0 < 20:
-        time.sleep(0.01)
-    loop.stop()
+    try:
+        hold_gravity(arm)
+        ctl = ImpedanceController(panda_model, arm.description, safety(max_consecutive_misses=1000))
+        loop = ControlLoop(arm, ctl)
+        t0 = time.perf_counter()
+        loop.start()
+        while arm.commands < 800 and time.perf_counter() - t0 < 20:
+            time.sleep(0.01)
+        loop.stop()
+    finally:
+        arm.close()
     elapsed_ticks = (time.perf_counter() - t0) / loop.period
     assert loop.error is None and arm.commands >= 800
     assert loop.overruns >= 3 * len(stalls)  # a 4 ms stall skips at least 3 periods
@@ -197,11 +202,9 @@ def test_past_and_out_of_order_targets_dropped_and_counted(make_rig):
 
 # 9 ------------------------------------------------------------------------------------------
 def test_contact_force_above_threshold_latches_a_stop_without_restart(make_rig):
-    probe = make_rig()
-    p0 = probe.T0[:3, 3]
     cfg = ControllerConfig(gains=ImpedanceGains(translational_stiffness=(1000.0, 1000.0, 1000.0)),
                            safety=SafetyConfig(contact_force_threshold=20.0))
-    rig = make_rig(cfg, model=arm_with_wall(x=p0[0] + 0.03, z=(p0[2] - 0.05, p0[2] + 0.06)), with_ft=True)
+    rig = make_rig(cfg, scene=WALL_XML, with_ft=True)  # the wall 3 cm in front of the TCP
     T1 = rig.T0.copy()
     T1[0, 3] += 0.12
     rows, probe_fn = rig.record()
@@ -229,7 +232,8 @@ def test_frozen_ft_marked_stale_within_3_periods_and_motion_holds(make_rig):
     rows, probe = rig.record()
     rig.run(0.5, planner=rig.hold_planner(T1), on_tick=probe)
     modes = [r[4] for r in rows]
-    assert modes[:3].count("hold") >= 1 and set(modes[3:]) == {"hold"}
+    # rows[k]: the newest sample is k periods old; stale (hold) within 3 periods, and from then on
+    assert modes.index("hold") <= 3 and set(modes[3:]) == {"hold"}
     assert rig.controller.stats.ft_stale_ticks >= 497
     x_hold = rows[-1][3][0]
     rig.ft.frozen = False

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from controllers.model import RobotModel
-from controllers.simarm import PANDA_XML
+from drivers.mujoco import ARM_XML as PANDA_XML
 from lag_hw.errors import ConfigurationError
 
 

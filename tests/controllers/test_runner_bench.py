@@ -6,16 +6,17 @@ import argparse
 
 from controllers.bench import bench_control
 from controllers.runner import circle_motion, run_scripted_motion
-from controllers.simarm import SimArm
+from drivers.mujoco.arm import MujocoArm
+from tests.controllers.mujoco_rig import arm_config, hold_gravity
 
 
 def test_scripted_motion_runs_in_the_1khz_thread_without_fault():
-    arm = SimArm()
-    arm.connect()
-    s = run_scripted_motion(arm, seconds=0.5)
-    assert s.fault is None and s.final_mode == "track"
-    assert s.loop.cycles > 0 and s.loop.io_errors == 0
-    assert arm.read_state().t > 0.0  # the lockstep physics advanced with the loop
+    with MujocoArm(arm_config()) as arm:
+        hold_gravity(arm)
+        s = run_scripted_motion(arm, seconds=0.5)
+        assert s.fault is None and s.final_mode == "track"
+        assert s.loop.cycles > 0 and s.loop.io_errors == 0
+        assert arm.read_state().t > 0.0  # the lockstep physics advanced with the loop
 
 
 def test_circle_motion_starts_at_the_start_pose():
