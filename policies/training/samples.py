@@ -1,0 +1,185 @@
+"""Training samples cut from a recorded dataset, precomputed into in-memory arrays.
+
+Per kind (``T`` = sample time, every array float32, actions normalized):
+
+- force:  ft (N, ft_steps, 6) = 1 s of F/T at 100 Hz ending at T, TCP frame, normalized to [-1, 1];
+          actions (N, H_F, 10) relative to the TCP pose at T; T on a grid every ``stride_s``.
+- vision: cloud (N, num_points, 6) from the RGB-D frame at T (TCP frame at T, xyz m + rgb);
+          actions (N, H_V, 10); T = the camera frame times (20 Hz).
+- joint:  cloud and ft at the frame times T (the F/T forced into alignment with the slow
+          camera, as the paper's Training-Time Noise Fusion baseline), actions (N, H_V, 10).
+
+The observation pipelines are the planners' own (:func:`policies.vision.pointcloud.frame_to_cloud`,
+the F/T window of :mod:`policies.data.sampling` in the TCP frame through ``T_tcp_ft``, then
+``ForceNormalization``), so a trained policy sees at run time what it saw in training.
+Gripper values the dataset leaves NaN (no gripper command) become 0.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+from numpy.typing import NDArray
+
+from lag_hw.errors import ConfigurationError
+from policies.data import Dataset, Episode, action_chunk, ft_window, sample_indices
+from policies.data.errors import DatasetError
+from policies.normalization import ActionNormalization
+from policies.training.config import TrainConfig
+from policies.vision.pointcloud import EmptyPointCloudError, frame_to_cloud
+
+
+@dataclass(frozen=True)
+class SampleArrays:
+    """Precomputed samples. actions (N, H, 10) normalized; ft (N, ft_steps, 6) normalized or None;
+    cloud (N, num_points, 6) or None; episode (N,) episode index; t (N,) s sample time."""
+
+    actions: torch.Tensor
+    ft: torch.Tensor | None
+    cloud: torch.Tensor | None
+    episode: NDArray[np.int64]
+    t: NDArray[np.float64]
+    skipped_frames: int = 0
+
+    def __len__(self) -> int:
+        return int(self.actions.shape[0])
+
+
+class PolicySamples(torch.utils.data.Dataset):
+    """A torch Dataset over :class:`SampleArrays`: item i -> dict of tensors (``actions`` and ``ft`` / ``cloud``)."""
+
+    def __init__(self, arrays: SampleArrays) -> None:
+        self.arrays = arrays
+
+    def __len__(self) -> int:
+        return len(self.arrays)
+
+    def __getitem__(self, i: int) -> dict[str, torch.Tensor]:
+        return self.batch(torch.tensor([i]))  # type: ignore[return-value]
+
+    def batch(self, idx: torch.Tensor) -> dict[str, torch.Tensor]:
+        """Rows ``idx`` (n,) of every array (the trainer's gather, no DataLoader copies)."""
+        a = self.arrays
+        out = {"actions": a.actions[idx]}
+        if a.ft is not None:
+            out["ft"] = a.ft[idx]
+        if a.cloud is not None:
+            out["cloud"] = a.cloud[idx]
+        return out
+
+
+def open_dataset(config: TrainConfig) -> Dataset:
+    """The dataset at ``config.data`` with at least one episode (DatasetNotFoundError etc. otherwise)."""
+    ds = Dataset(config.data)
+    if len(ds) == 0:
+        raise DatasetError(f"dataset {str(config.data)!r} has no committed episode to train on")
+    return ds
+
+
+def grid_times(episode: Episode, stride_s: float, skip_start_s: float = 0.0) -> NDArray[np.float64]:
+    """Sample times (n,) s every ``stride_s`` from the first arm sample (+ skip) to the last."""
+    if len(episode.arm) == 0:
+        return np.zeros(0)
+    t0, t1 = float(episode.arm.t[0]) + skip_start_s, float(episode.arm.t[-1])
+    if t1 < t0:
+        return np.zeros(0)
+    return t0 + stride_s * np.arange(int(np.floor((t1 - t0) / stride_s + 1e-9)) + 1)
+
+
+def _actions(episode: Episode, times: NDArray[np.float64], horizon: int, config: TrainConfig) -> NDArray[np.float64]:
+    a = action_chunk(episode, times, horizon=horizon, source=config.samples.action_source)
+    a[..., -1] = np.nan_to_num(a[..., -1], nan=0.0)
+    return a
+
+
+def fit_action_normalization(ds: Dataset, config: TrainConfig) -> ActionNormalization:
+    """Block-isotropic action statistics from the dataset, independent of the policy kind.
+
+    Chunks of ``normalization_horizon`` steps at query times every ``normalization_stride_s``
+    of every episode: the force and the vision policy trained on one dataset get the same
+    statistics, which their composition requires (one normalized action space).
+    """
+    s = config.samples
+    if config.normalization_from is not None:
+        from policies.checkpoint import read_config
+
+        return read_config(config.normalization_from).action_normalization
+    chunks = [_actions(ep, grid_times(ep, s.normalization_stride_s), s.normalization_horizon, config)
+              for ep in ds if len(ep.arm) > 0]
+    if not chunks:
+        raise DatasetError(f"dataset {str(config.data)!r} has no arm samples to fit the action normalization on")
+    return ActionNormalization.fit(np.concatenate(chunks), margin=s.normalization_margin)
+
+
+def _ft(episode: Episode, times: NDArray[np.float64], config: TrainConfig, T_tcp_ft: NDArray | None) -> NDArray:
+    f = config.force
+    w = ft_window(episode.ft, times, duration_s=f.ft_steps / 100.0, rate_hz=100.0, T_out_ft=T_tcp_ft)
+    return config.force_normalization.normalize(w)
+
+
+def _camera(ds: Dataset, config: TrainConfig) -> str:
+    names = [c.name for c in ds.schema.cameras]
+    want = config.samples.camera
+    if not names:
+        raise DatasetError(f"a {config.kind} policy needs camera frames; dataset {str(config.data)!r} has no camera")
+    if want is None:
+        return names[0]
+    if want not in names:
+        raise ConfigurationError.unknown_name("camera", want, names)
+    return want
+
+
+def build_samples(ds: Dataset, config: TrainConfig, action_norm: ActionNormalization) -> SampleArrays:
+    """Every training sample of the dataset for ``config.kind`` (see the module docstring)."""
+    if config.kind == "force" and config.force.ft_channels != 6:
+        raise ConfigurationError(f"force.ft_channels is {config.force.ft_channels}; the F/T stream has 6 channels")
+    T_tcp_ft = None if ds.schema.ft_frame == "tcp" else config.samples.T_tcp_ft.matrix()
+    horizon = config.force.horizon if config.kind == "force" else config.vision.horizon
+    cam = None if config.kind == "force" else _camera(ds, config)
+    acts, fts, clouds, eps_idx, ts = [], [], [], [], []
+    skipped = 0
+    for ep in ds:
+        if len(ep.arm) == 0 or len(ep.ft) == 0:
+            continue
+        if cam is None:
+            times = grid_times(ep, config.samples.stride_s, config.samples.skip_start_s)
+        else:
+            frames = np.arange(0, len(ep.rgbd[cam]), config.samples.frame_stride)
+            cl, keep = _clouds(ep, cam, frames, config)
+            skipped += len(frames) - len(keep)
+            times = ep.rgbd[cam].t[frames[keep]]
+            clouds.append(cl)
+        if len(times) == 0:
+            continue
+        acts.append(action_norm.normalize(_actions(ep, times, horizon, config)))
+        if config.kind != "vision":
+            fts.append(_ft(ep, times, config, T_tcp_ft))
+        eps_idx.append(np.full(len(times), ep.index))
+        ts.append(times)
+    if not acts:
+        raise DatasetError(f"dataset {str(config.data)!r} yields no {config.kind} training sample "
+                           f"(episodes too short, or no usable camera frame)")
+
+    def cat(parts: list[NDArray]) -> torch.Tensor | None:
+        return torch.from_numpy(np.concatenate(parts).astype(np.float32)) if parts else None
+
+    return SampleArrays(cat(acts), cat(fts), cat(clouds), np.concatenate(eps_idx),  # type: ignore[arg-type]
+                        np.concatenate(ts), skipped)
+
+
+def _clouds(ep: Episode, cam: str, frames: NDArray[np.intp], config: TrainConfig) -> tuple[NDArray, NDArray]:
+    """Point clouds (n, P, 6) of the given frames in the TCP frame at each frame time, and the frames kept."""
+    stream = ep.rgbd[cam]
+    T_base_tcp = ep.arm.T_base_tcp[sample_indices(ep.arm.t, stream.t[frames])]
+    out, keep = [], []
+    for j, (i, T) in enumerate(zip(frames, T_base_tcp)):
+        rng = np.random.default_rng([config.seed, ep.index, int(i)])
+        try:
+            out.append(frame_to_cloud(stream.frame(int(i)), T, config.samples.point_cloud, rng))
+        except EmptyPointCloudError:
+            continue
+        keep.append(j)
+    P = config.samples.point_cloud.num_points
+    return (np.stack(out) if out else np.zeros((0, P, 6), np.float32)), np.asarray(keep, dtype=np.intp)
