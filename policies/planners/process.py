@@ -85,34 +85,22 @@ class PlannerRunSummary:
     planner: dict = field(default_factory=dict)
     planner_exit_code: int | None = None
     after_planner_exit: dict | None = None
+    video: dict | None = None
 
     def as_dict(self) -> dict:
         return {"planner_name": self.planner_name, "ft_source": self.ft_source, "seconds": self.seconds,
                 "wall_s": round(self.wall_s, 3), "loop": self.loop, "final_mode": self.final_mode, "fault": self.fault,
                 "watchdog_stops": self.watchdog_stops, "modes": [[round(m.t, 3), m.mode] for m in self.modes],
                 "waypoints": self.waypoints, "ft": self.ft, "planner": self.planner,
-                "planner_exit_code": self.planner_exit_code, "after_planner_exit": self.after_planner_exit}
+                "planner_exit_code": self.planner_exit_code, "after_planner_exit": self.after_planner_exit,
+                "video": self.video, "note": self.note}
 
-    def lines(self) -> list[str]:
-        lp = self.loop
-        out = [f"planner {self.planner_name} in its own process (exit code {self.planner_exit_code}), "
-               f"F/T {self.ft_source}, {self.wall_s:.1f} s",
-               f"loop: {lp['cycles']} cycles, {lp['overruns']} overruns, wake late p99 {lp['wake_late_us']['p99']} us, "
-               f"max gap {lp['max_gap_ms']} ms",
-               f"controller: final mode {self.final_mode}, fault {self.fault or 'none'}, "
-               f"watchdog stops {self.watchdog_stops}",
-               "waypoints: " + ", ".join(f"{k} {v}" for k, v in self.waypoints.items())]
-        for name, st in self.planner.get("workers", {}).items():
-            if name == "recorder":
-                continue
-            skips = {k[8:]: v for k, v in st.items() if k.startswith("skipped_") and v}
-            out.append(f"{name}: {st['queries']} queries ({st['achieved_hz']} Hz), {st['delivered']} delivered, "
-                       f"skipped {skips or 0}, errors {st['errors']}")
-        f = self.ft
-        out.append(f"F/T: {f['ft_samples']} samples to the planner, |force| {f['force_min_n']}..{f['force_max_n']} N")
-        if self.planner.get("weights") and "random" in self.planner["weights"]:
-            out.append("weights: random init (no checkpoint): the motion is meaningless; the safety layer bounds it")
-        return out
+    @property
+    def note(self) -> str | None:
+        if "random" in self.planner.get("weights", ()):
+            return ("random policy weights (no checkpoint): the motion is physically meaningless; "
+                    "the controller's workspace box and speed limit bound it")
+        return None
 
 
 def _exit_text(code: int | None) -> str:
@@ -138,7 +126,7 @@ class PlannerRun:
 
     def __init__(self, system_config: SystemConfig, planner_name: str, seconds: float, seed: int = 0,
                  vision_checkpoint: Path | None = None, force_checkpoint: Path | None = None, ft_source: str = "sim",
-                 *, planner_config: PlannerConfig | None = None, bundle_config: PolicyBundleConfig | None = None,
+                 video: Path | None = None, *, planner_config: PlannerConfig | None = None, bundle_config: PolicyBundleConfig | None = None,
                  controller_config=None, startup_timeout: float = 180.0) -> None:
         if planner_name not in PLANNER_NAMES:
             raise ConfigurationError.unknown_name("planner", planner_name, PLANNER_NAMES)
@@ -151,6 +139,12 @@ class PlannerRun:
                 raise ConfigurationError(f"{what} {str(p)!r} is not a checkpoint directory")
         self.system_config, self.planner_name, self.seconds, self.seed = system_config, planner_name, float(seconds), seed
         self.ft_source, self.startup_timeout = ft_source, startup_timeout
+        if video is not None:
+            from drivers.mujoco.video import check_video_path
+
+            video = check_video_path(Path(video))
+        self.video_path = video
+        self._states = None  # drivers.mujoco.video.StateRecorder while recording
         self.planner_config = (planner_config or PlannerConfig()).model_copy(update={"name": planner_name, "seed": seed})
         bundle = bundle_config or PolicyBundleConfig()
         update: dict[str, object] = {"init_seed": seed}
@@ -232,6 +226,11 @@ class PlannerRun:
             self.sensors = SensorChannels.create(self.prefix, layout)
             self.publisher = SensorPublisher(self.sensors, ft, sim)
             self.loop.bridge = BridgeChain(LoopBridge(self.control), self.publisher)
+            if self.video_path is not None:
+                from drivers.mujoco.video import StateRecorder
+
+                self._states = StateRecorder(sim, fps=20.0)
+                self._states.__enter__()
             spec = process_main.PlannerProcessSpec(
                 prefix=self.prefix, nq=layout.nq, nmocap=layout.nmocap, ft_capacity=layout.ft_capacity,
                 arm=process_main.ArmDescriptionSpec.of(d), ft_frame=None if ft is None else ft.frame,
@@ -367,14 +366,35 @@ class PlannerRun:
     def wait(self) -> PlannerRunSummary:
         """Run until the planner reports (``seconds`` plus its start-up); the summary, or PlannerProcessError."""
         try:
-            msg = self._expect("summary", self.seconds + 60.0)
+            try:
+                msg = self._expect("summary", self.seconds + 60.0)
+            except PlannerProcessError as exc:
+                if exc.summary is not None:
+                    self.loop.stop()
+                    exc.summary.video = self._write_video()
+                raise
             self._planner_report = {k: v for k, v in msg.items() if k != "kind"}
             self._note_mode()
             self.loop.stop()  # the planner is done: end the episode here, not after its interpreter exits
             self.process.join(10.0)
-            return self.summary()
+            summary = self.summary()
+            summary.video = self._write_video()
+            return summary
         finally:
             self.close()
+
+    def _write_video(self) -> dict | None:
+        """Render the recorded states (after the loop stopped: no GL work while it ran)."""
+        if self._states is None:
+            return None
+        from drivers.mujoco.video import write_video
+
+        rec, self._states = self._states, None
+        rec.__exit__()
+        cfg = self._camera_config(rec.sim)
+        camera = "scene_camera" if cfg is None else cfg.camera
+        frames = write_video(rec.sim, rec.states, self.video_path, camera=camera)
+        return {"path": str(self.video_path), "frames": frames, "camera": camera}
 
     # ------------------------------------------------------------------ results and teardown
     def summary(self) -> PlannerRunSummary:
@@ -403,6 +423,9 @@ class PlannerRun:
             return
         self._closed = True
         try:
+            if self._states is not None:
+                self._states.__exit__()
+                self._states = None
             if self.process is not None and self.process.is_alive():
                 self.process.kill()
                 self.process.join(5.0)
@@ -434,20 +457,22 @@ class PlannerRun:
 
 def run_with_planner(system_config: SystemConfig, planner_name: str, seconds: float, seed: int = 0,
                      vision_checkpoint: Path | None = None, force_checkpoint: Path | None = None,
-                     ft_source: str = "sim", *, planner_config: PlannerConfig | None = None,
-                     bundle_config: PolicyBundleConfig | None = None, controller_config=None) -> PlannerRunSummary:
+                     ft_source: str = "sim", video: Path | None = None, *,
+                     planner_config: PlannerConfig | None = None, bundle_config: PolicyBundleConfig | None = None,
+                     controller_config=None) -> dict:
     """Run planner ``planner_name`` in its own process above the 1 kHz loop for ``seconds`` of wall time.
 
     The MuJoCo robot of ``system_config`` runs here in lockstep under the impedance
     controller; the planner (random weights seeded by ``seed`` unless checkpoints are
     given) runs in a spawned process on shared memory. ``ft_source``: 'sim' (the
     simulated sensor) or 'can' (the same wrench through the ATI Net CAN emulator and
-    driver on a virtual bus). Returns the loop's and the planner's figures; raises
-    ConfigurationError for bad names/configs and PlannerProcessError (with its exit code)
-    when the planner process fails or dies.
+    driver on a virtual bus, in this process). ``video``: an .mp4 rendered after the run
+    from states recorded at 20 Hz. Returns :meth:`PlannerRunSummary.as_dict` (JSON-ready);
+    raises ConfigurationError for bad names/configs and PlannerProcessError (``exit_code``,
+    ``summary``) when the planner process fails or dies.
     """
     with PlannerRun(system_config, planner_name, seconds, seed, vision_checkpoint, force_checkpoint, ft_source,
-                    planner_config=planner_config, bundle_config=bundle_config,
+                    video, planner_config=planner_config, bundle_config=bundle_config,
                     controller_config=controller_config) as run:
         run.start()
-        return run.wait()
+        return run.wait().as_dict()

@@ -1,0 +1,98 @@
+"""The planner in its own (spawned) process above the 1 kHz loop, on the MuJoCo backend, in wall-clock time.
+
+Nothing here depends on the machine's speed: the checks count waypoints, queries,
+loop cycles and mode changes, never durations. Tiny networks and a small camera
+keep the planner process cheap; the overrun fault is relaxed because these runs share
+two cores with everything else (overruns are not what they test).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import time
+
+import pytest
+
+from controllers.config import ControllerConfig
+from lag_hw.config import parse_config
+from lag_hw.errors import ConfigurationError
+from policies.planners.process import PlannerProcessError, PlannerRun, run_with_planner
+from tests.planners.conftest import TINY_BUNDLE, planner_config
+
+pytest.importorskip("drivers.mujoco.arm")
+
+CAMERA = {"driver": "mujoco", "options": {"width": 96, "height": 72}}
+RELAXED = ControllerConfig().model_copy(update={"safety": ControllerConfig().safety.model_copy(
+    update={"max_consecutive_misses": 10_000})})
+
+
+def _shm_of_this_process() -> list[str]:
+    return [n for n in os.listdir("/dev/shm") if n.startswith(f"lagpl_{os.getpid()}_")]
+
+
+def _run(**kw) -> PlannerRun:
+    cfg = parse_config({"robot": {"camera": CAMERA}})
+    return PlannerRun(cfg, kw.pop("name", "lag"), kw.pop("seconds", 3.0), seed=1, planner_config=planner_config(),
+                      bundle_config=TINY_BUNDLE, controller_config=RELAXED, **kw)
+
+
+def test_lag_planner_process_drives_the_loop_and_cleans_up():
+    cfg = parse_config({"robot": {"camera": CAMERA}})
+    s = run_with_planner(cfg, "lag", 3.0, seed=1, planner_config=planner_config(), bundle_config=TINY_BUNDLE,
+                         controller_config=RELAXED)
+    assert s["planner_exit_code"] == 0
+    assert s["waypoints"]["received"] > 0 and s["waypoints"]["accepted"] > 0
+    assert s["waypoints"]["lost_in_ring"] == 0
+    workers = s["planner"]["workers"]
+    assert workers["vision"]["queries"] > 0 and workers["force"]["queries"] > 0
+    assert workers["vision"]["errors"] == 0 and workers["force"]["errors"] == 0
+    assert s["planner"]["camera_frames"] > 0  # rendered in the planner process, from the mirror
+    assert s["planner"]["waypoints_pushed"] == s["planner"]["sink"]["pushed"] > 0
+    # the recorder got the loop's F/T stream through the ring: nothing lost in transit
+    assert s["planner"]["workers"]["recorder"]["ft_recorded"] > 0 and s["ft"]["ring_lost_in_planner"] == 0
+    assert s["ft"]["ft_samples"] > 0 and s["ft"]["force_max_n"] > 0
+    assert s["loop"]["cycles"] > 0 and s["fault"] is None
+    assert s["note"] is not None and "random" in s["note"]
+    assert _shm_of_this_process() == []
+
+
+def test_sigkill_of_the_planner_keeps_the_loop_running_and_the_watchdog_stops_the_arm():
+    run = _run(seconds=30.0)
+    try:
+        run.start()
+        deadline = time.monotonic() + 60.0
+        while run.waypoints_received == 0 and time.monotonic() < deadline:
+            time.sleep(0.01)
+        assert run.waypoints_received > 0
+        os.kill(run.planner_pid, signal.SIGKILL)
+        with pytest.raises(PlannerProcessError, match="SIGKILL") as err:
+            run.wait()
+    finally:
+        run.close()
+    e = err.value
+    assert e.exit_code == -signal.SIGKILL
+    after = e.summary.after_planner_exit
+    assert after["cycles"] > 0  # the loop kept ticking after the death
+    seen = after["modes_seen"]
+    assert "hold" in seen and "stop" in seen and seen.index("hold") < seen.index("stop")
+    assert e.summary.watchdog_stops >= 1 and e.summary.fault is None
+    assert after["drift_after_stop_m"] < 0.005  # fault 2: the damped stop holds still
+    assert _shm_of_this_process() == []
+
+
+def test_a_planner_that_cannot_be_built_is_a_configuration_error_from_its_process():
+    cfg = parse_config({"robot": {"camera": None}})  # lag needs a camera
+    with pytest.raises(ConfigurationError, match="planner process failed.*needs a camera"):
+        run_with_planner(cfg, "lag", 1.0, planner_config=planner_config(), bundle_config=TINY_BUNDLE)
+    assert _shm_of_this_process() == []
+
+
+def test_bad_arguments_are_refused_before_anything_starts():
+    cfg = parse_config({})
+    with pytest.raises(ConfigurationError, match="valid choices"):
+        run_with_planner(cfg, "nope", 1.0)
+    with pytest.raises(ConfigurationError, match="valid choices"):
+        run_with_planner(cfg, "lag", 1.0, ft_source="usb")
+    with pytest.raises(ConfigurationError, match="checkpoint directory"):
+        run_with_planner(cfg, "lag", 1.0, vision_checkpoint="/nonexistent/ckpt")
