@@ -153,6 +153,22 @@ class ImpedanceController:
                                        f"({self.latch.fault.message}); call recover()")
         return buf.push(t, T_base_tcp, now)
 
+    def push_chunk(self, times: ArrayLike, poses: ArrayLike, now: float) -> int:
+        """Queue a receding-horizon chunk (times (H,) s, poses (H, 4, 4)) replacing the queued
+        future from its first step on (see :meth:`TrajectoryBuffer.push_chunk`). Returns the
+        steps accepted. Raises like :meth:`push_target`."""
+        buf = self._require_started()
+        if self.latch.latched:
+            raise SafetyViolationError(f"chunk refused: fault {self.latch.fault.kind!r} latched "
+                                       f"({self.latch.fault.message}); call recover()")
+        return buf.push_chunk(times, poses, now)
+
+    def hold(self, now: float) -> None:
+        """Drop every queued waypoint and keep the commanded target where it is now (the
+        watchdog's hold and stop follow as usual if no new target arrives)."""
+        with self._lock:
+            self._require_started().reset(self.shaper.T.copy(), now)
+
     def set_gains(self, gains: ImpedanceGains | dict) -> ImpedanceGains:
         """Request new gains; they are reached by a linear ramp. Invalid gains raise ConfigurationError."""
         with self._lock:

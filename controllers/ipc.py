@@ -22,13 +22,17 @@ would need explicit fences (not provided by Python); lag-hw targets x86-64 contr
 
 from __future__ import annotations
 
+import enum
+import time
 from dataclasses import dataclass
 from multiprocessing import shared_memory
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from lag_hw.errors import ConfigurationError, InvalidCommandError, SafetyViolationError
+from controllers.config import ImpedanceGains, validate_gains
+from controllers.trajectory import validate_targets
+from lag_hw.errors import ConfigurationError, DeviceTimeoutError, InvalidCommandError, SafetyViolationError
 
 Array = NDArray[np.float64]
 
@@ -62,6 +66,11 @@ class SeqlockBlock:
         self._data[:] = values
         self._seq[0] = s + 2
 
+    @property
+    def version(self) -> int:
+        """Number of completed writes so far (a cheap peek: no copy)."""
+        return int(self._seq[0]) // 2
+
     def read(self, retries: int = 1000) -> tuple[int, Array] | None:
         """(version, copy of the record), version 0 = never written; None if no stable copy was seen."""
         for _ in range(retries):
@@ -80,10 +89,28 @@ class SeqlockBlock:
             self.shm.unlink()
 
 
-class WaypointRing:
-    """SPSC ring of ``capacity`` waypoints (t [s], T (4, 4)) in shared memory."""
+@dataclass(frozen=True)
+class WaypointBatch:
+    """Consecutive waypoints drained from a :class:`WaypointRing`: times (k,) s, poses (k, 4, 4).
 
-    SLOT = 17  # t + 16 matrix entries
+    ``chunk`` True: a receding-horizon chunk (replaces the queued future from its first
+    step, :meth:`TrajectoryBuffer.push_chunk`); False: single waypoints (appended in order).
+    """
+
+    times: Array
+    poses: Array
+    chunk: bool
+
+
+class WaypointRing:
+    """SPSC ring of ``capacity`` waypoints (t [s], T (4, 4)) in shared memory.
+
+    Each slot also carries a kind: a single waypoint, the first step of a chunk, or a
+    following step of that chunk; :meth:`push_chunk` publishes a whole chunk at once.
+    """
+
+    SLOT = 18  # t, kind, 16 matrix entries
+    SINGLE, CHUNK_START, CHUNK_NEXT = 0.0, 1.0, 2.0
 
     def __init__(self, name: str, capacity: int, create: bool) -> None:
         self.name, self.capacity, self._owner = name, capacity, create
@@ -99,41 +126,208 @@ class WaypointRing:
         self._read = int(self._write[0])  # a reader starts at the present
         self.lost = 0
 
+    def _put(self, i: int, t: float, kind: float, M: Array) -> None:
+        k = i % self.capacity
+        self._slot_seq[k] = 2 * i + 1
+        self._slots[k, 0] = t
+        self._slots[k, 1] = kind
+        self._slots[k, 2:] = M.ravel()
+        self._slot_seq[k] = 2 * i + 2
+
     def push(self, t: float, T: ArrayLike) -> None:
         """Producer: append one waypoint (the pose is checked for shape/finiteness here)."""
         M = np.asarray(T, dtype=np.float64)
         if M.shape != (4, 4) or not np.all(np.isfinite(M)) or not np.isfinite(t):
             raise InvalidCommandError(f"waypoint must be a finite time and a finite (4, 4) pose, got shape {M.shape}")
         i = int(self._write[0])
-        k = i % self.capacity
-        self._slot_seq[k] = 2 * i + 1
-        self._slots[k, 0] = t
-        self._slots[k, 1:] = M.ravel()
-        self._slot_seq[k] = 2 * i + 2
+        self._put(i, float(t), self.SINGLE, M)
         self._write[0] = i + 1
 
-    def drain(self) -> list[tuple[float, Array]]:
-        """Consumer: every waypoint pushed since the last drain (oldest first); lost ones counted."""
+    def push_chunk(self, times: ArrayLike, poses: ArrayLike) -> None:
+        """Producer: publish a receding-horizon chunk (times (H,) s, poses (H, 4, 4)) in one go:
+        the consumer sees all of it or none. Checked here (InvalidCommandError) like the loop does."""
+        t, T = validate_targets(times, poses)
+        if t.shape[0] > self.capacity:
+            raise InvalidCommandError(f"chunk of {t.shape[0]} steps does not fit the ring ({self.capacity} slots)")
+        i = int(self._write[0])
+        self._put(i, float(t[0]), self.CHUNK_START, T[0])
+        for j in range(1, t.shape[0]):
+            self._put(i + j, float(t[j]), self.CHUNK_NEXT, T[j])
+        self._write[0] = i + t.shape[0]
+
+    def _drain_rows(self) -> Array:
+        """Rows (k, SLOT) pushed since the last drain, intact ones only (oldest first)."""
         w = int(self._write[0])
         if w - self._read > self.capacity:
             self.lost += w - self._read - self.capacity
             self._read = w - self.capacity
-        out = []
-        for i in range(self._read, w):
-            k = i % self.capacity
-            row = self._slots[k].copy()
-            if int(self._slot_seq[k]) != 2 * i + 2:  # overwritten (or being written) meanwhile
-                self.lost += 1
-                continue
-            out.append((float(row[0]), row[1:].reshape(4, 4)))
+        i = np.arange(self._read, w, dtype=np.uint64)
+        k = (i % np.uint64(self.capacity)).astype(np.intp)
+        rows = self._slots[k]  # a copy; then check no slot was overwritten meanwhile
+        intact = self._slot_seq[k] == 2 * i + 2
         self._read = w
-        return out
+        if not intact.all():
+            self.lost += int((~intact).sum())
+            rows = rows[intact]
+        return rows
+
+    def drain(self) -> list[tuple[float, Array]]:
+        """Consumer: every waypoint pushed since the last drain (oldest first); lost ones counted."""
+        return [(float(r[0]), r[2:].reshape(4, 4)) for r in self._drain_rows()]
+
+    def drain_batches(self) -> list[WaypointBatch]:
+        """Consumer: what was pushed since the last drain, as chunks and runs of single waypoints."""
+        rows = self._drain_rows()
+        if rows.shape[0] == 0:
+            return []
+        kind = rows[:, 1]
+        # a batch starts at every chunk start, and wherever the kind changes between single and chunk
+        is_chunk = kind != self.SINGLE
+        starts = np.flatnonzero((kind == self.CHUNK_START) | np.r_[True, is_chunk[1:] != is_chunk[:-1]])
+        ends = np.r_[starts[1:], rows.shape[0]]
+        return [WaypointBatch(rows[a:b, 0].copy(), rows[a:b, 2:].reshape(-1, 4, 4), bool(is_chunk[a]))
+                for a, b in zip(starts, ends)]
 
     def close(self) -> None:
         self._write = self._slot_seq = self._slots = None
         self.shm.close()
         if self._owner:
             self.shm.unlink()
+
+
+class CommandKind(enum.IntEnum):
+    """What another process may ask of the control loop."""
+
+    RECOVER = 1  # ImpedanceController.recover(now)
+    SET_GAINS = 2  # ImpedanceController.set_gains(gains) (ramped)
+    HOLD = 3  # ImpedanceController.hold(now): drop the queued waypoints, keep the target
+
+
+class CommandStatus(enum.IntEnum):
+    """How the loop answered a command."""
+
+    DONE = 0
+    REFUSED = 1  # a safety rule refused it (e.g. recover() while still violated)
+    INVALID = 2  # malformed (e.g. gains out of range)
+
+
+@dataclass(frozen=True)
+class CommandAck:
+    """The loop's answer to command ``seq``, at loop time ``t`` (s)."""
+
+    seq: int
+    kind: CommandKind
+    status: CommandStatus
+    t: float
+
+
+_DAMPING_MODELS = ("unit_mass", "mass_aware")
+
+
+class CommandChannel:
+    """Commands from one other process to the loop: a seqlock'd record ``<name>`` (sequence
+    number, kind, gain values) and the loop's answer in ``<name>_ack``.
+
+    The loop looks at the record before every tick (a counter compare when nothing is new)
+    and runs the newest command once; a command overwritten by the next one before the loop
+    saw it is skipped (``lost`` on the loop side; its sender sees a newer ``ack().seq``).
+    One commanding process at a time: the record has a single writer.
+    """
+
+    SIZE = 12  # seq, kind, k_t (3), k_r (3), zeta, k_ns, nullspace_torque_max, damping model
+
+    def __init__(self, name: str, create: bool) -> None:
+        self.record = SeqlockBlock(name, self.SIZE, create)
+        try:
+            self.acks = SeqlockBlock(f"{name}_ack", 4, create)
+        except BaseException:
+            self.record.close()
+            raise
+        got = self.record.read()
+        self._seq = int(got[1][0]) if got is not None and got[0] > 0 else 0
+        self._seen_version = 0 if create else self.record.version
+        self._done_seq = self._seq
+        self.lost = 0
+
+    # ---------------------------------------------------------------- sender side
+    def _send(self, kind: CommandKind, payload: ArrayLike = ()) -> int:
+        rec = np.zeros(self.SIZE)
+        self._seq += 1
+        rec[0], rec[1] = self._seq, int(kind)
+        p = np.asarray(payload, dtype=np.float64)
+        rec[2:2 + p.size] = p
+        self.record.write(rec)
+        return self._seq
+
+    def recover(self) -> int:
+        """Ask for an explicit recovery; returns the command's sequence number."""
+        return self._send(CommandKind.RECOVER)
+
+    def hold(self) -> int:
+        """Ask the loop to drop the queued waypoints and hold the target where it is."""
+        return self._send(CommandKind.HOLD)
+
+    def set_gains(self, gains: ImpedanceGains | dict) -> int:
+        """Ask for new gains (validated here first: ConfigurationError with field paths)."""
+        g = validate_gains(gains)
+        return self._send(CommandKind.SET_GAINS, [*g.translational_stiffness, *g.rotational_stiffness,
+                                                   g.damping_ratio, g.nullspace_stiffness,
+                                                   g.nullspace_torque_max, _DAMPING_MODELS.index(g.damping_model)])
+
+    def ack(self) -> CommandAck | None:
+        """The loop's newest answer, or None before the first one."""
+        got = self.acks.read()
+        if got is None or got[0] == 0:
+            return None
+        r = got[1]
+        return CommandAck(int(r[0]), CommandKind(int(r[1])), CommandStatus(int(r[2])), float(r[3]))
+
+    def wait(self, seq: int, timeout: float = 1.0) -> CommandAck:
+        """Block (polling every 0.5 ms) until the loop answered command ``seq`` or a later one."""
+        deadline = time.monotonic() + timeout
+        while True:
+            a = self.ack()
+            if a is not None and a.seq >= seq:
+                return a
+            if time.monotonic() > deadline:
+                raise DeviceTimeoutError(f"control loop did not answer command {seq} within {timeout:.3f} s")
+            time.sleep(0.0005)
+
+    # ---------------------------------------------------------------- loop side
+    def poll(self) -> tuple[int, CommandKind, Array] | None:
+        """The newest unseen command (seq, kind, payload (10,)), or None (cheap when nothing is new)."""
+        if self.record.version == self._seen_version:
+            return None
+        got = self.record.read()
+        if got is None:
+            return None  # being written: next tick
+        self._seen_version, r = got
+        seq = int(r[0])
+        if seq <= self._done_seq:
+            return None
+        self.lost += seq - self._done_seq - 1
+        self._done_seq = seq
+        try:
+            kind = CommandKind(int(r[1]))
+        except ValueError:
+            return seq, None, r[2:]  # type: ignore[return-value]
+        return seq, kind, r[2:]
+
+    def answer(self, seq: int, kind: CommandKind | None, status: CommandStatus, t: float) -> None:
+        self.acks.write([seq, 0 if kind is None else int(kind), int(status), t])
+
+    @staticmethod
+    def decode_gains(payload: Array) -> dict:
+        """The gain values of a SET_GAINS payload, as the mapping ImpedanceGains validates."""
+        p = payload.tolist()
+        model = int(p[9]) if p[9] in (0.0, 1.0) else -1
+        return {"translational_stiffness": tuple(p[0:3]), "rotational_stiffness": tuple(p[3:6]),
+                "damping_ratio": p[6], "nullspace_stiffness": p[7], "nullspace_torque_max": p[8],
+                "damping_model": _DAMPING_MODELS[model] if model >= 0 else f"code {p[9]}"}
+
+    def close(self) -> None:
+        self.acks.close()
+        self.record.close()
 
 
 @dataclass(frozen=True)
@@ -155,18 +349,24 @@ MODE_CODES = {"track": 0, "hold": 1, "stop": 2, "fault": 3}
 
 
 class ControlChannels:
-    """State block + waypoint ring for an n-joint arm, named ``<prefix>_state`` / ``<prefix>_wp``."""
+    """State block, waypoint ring and command channel for an n-joint arm, named
+    ``<prefix>_state`` / ``<prefix>_wp`` / ``<prefix>_cmd`` (+ ``_cmd_ack``)."""
 
     def __init__(self, prefix: str, n: int = 7, capacity: int = 256, create: bool = False) -> None:
         self.prefix, self.n = prefix, n
         self._layout = (1, n, n, n, 16, 1, 1, 1)  # t, q, dq, tau, T, mode, faulted, cycles
         size = sum(self._layout)
         self.state = SeqlockBlock(f"{prefix}_state", size, create)
+        opened = [self.state]
         try:
             self.waypoints = WaypointRing(f"{prefix}_wp", capacity, create)
+            opened.append(self.waypoints)
+            self.commands = CommandChannel(f"{prefix}_cmd", create)
         except BaseException:
-            self.state.close()
+            for blk in reversed(opened):
+                blk.close()
             raise
+        self._rec = np.zeros(size)
 
     @classmethod
     def create(cls, prefix: str, n: int = 7, capacity: int = 256) -> "ControlChannels":
@@ -178,8 +378,15 @@ class ControlChannels:
 
     def publish_state(self, t: float, q: Array, dq: Array, tau: Array, T: Array, mode: str, faulted: bool,
                       cycles: int) -> None:
-        rec = np.concatenate([[t], q, dq, tau, np.asarray(T).ravel(),
-                              [MODE_CODES.get(mode, -1), float(faulted), float(cycles)]])
+        rec, n = self._rec, self.n  # filled in place: no allocation per tick
+        rec[0] = t
+        rec[1:1 + n] = q
+        rec[1 + n:1 + 2 * n] = dq
+        rec[1 + 2 * n:1 + 3 * n] = tau
+        rec[1 + 3 * n:17 + 3 * n] = np.ravel(T)
+        rec[17 + 3 * n] = MODE_CODES.get(mode, -1)
+        rec[18 + 3 * n] = float(faulted)
+        rec[19 + 3 * n] = float(cycles)
         self.state.write(rec)
 
     def read_state(self) -> SharedArmState | None:
@@ -193,24 +400,66 @@ class ControlChannels:
                               tau=r[1 + 2 * n:1 + 3 * n], T_base_tcp=r[1 + 3 * n:17 + 3 * n].reshape(4, 4),
                               mode=int(r[17 + 3 * n]), faulted=bool(r[18 + 3 * n]), cycles=int(r[19 + 3 * n]))
 
+    def push_chunk(self, times: ArrayLike, poses: ArrayLike) -> None:
+        """Planner side: publish a receding-horizon chunk (see :meth:`WaypointRing.push_chunk`)."""
+        self.waypoints.push_chunk(times, poses)
+
     def close(self) -> None:
+        self.commands.close()
         self.waypoints.close()
         self.state.close()
 
 
 class LoopBridge:
-    """Connects :class:`ControlChannels` to a control loop: ``loop.bridge = LoopBridge(channels)``."""
+    """Connects :class:`ControlChannels` to a control loop: ``loop.bridge = LoopBridge(channels)``.
+
+    Before each tick: the newest command (recover / set_gains / hold) runs and is answered,
+    then the drained waypoints go to the controller (chunks with replace, singles appended).
+    ``rejected`` counts waypoint commands refused (invalid, or while a fault is latched);
+    ``commands`` counts the commands run.
+    """
 
     def __init__(self, channels: ControlChannels) -> None:
         self.channels = channels
         self.rejected = 0
+        self.commands = 0
 
     def before_tick(self, loop, now: float) -> None:
-        for t, T in self.channels.waypoints.drain():
+        cmd = self.channels.commands.poll()
+        if cmd is not None:
+            self._run_command(loop.controller, now, *cmd)
+        ctl = loop.controller
+        for batch in self.channels.waypoints.drain_batches():
             try:
-                loop.controller.push_target(t, T, now)
-            except (InvalidCommandError, SafetyViolationError):  # counted; the planner reads the mode
+                if batch.chunk:
+                    ctl.push_chunk(batch.times, batch.poses, now)
+                    continue
+            except (InvalidCommandError, SafetyViolationError):
                 self.rejected += 1
+                continue
+            for t, T in zip(batch.times.tolist(), batch.poses):
+                try:
+                    ctl.push_target(t, T, now)
+                except (InvalidCommandError, SafetyViolationError):  # counted; the planner reads the mode
+                    self.rejected += 1
+
+    def _run_command(self, ctl, now: float, seq: int, kind: CommandKind | None, payload: Array) -> None:
+        self.commands += 1
+        status = CommandStatus.DONE
+        try:
+            if kind is CommandKind.RECOVER:
+                ctl.recover(now)
+            elif kind is CommandKind.SET_GAINS:
+                ctl.set_gains(CommandChannel.decode_gains(payload))
+            elif kind is CommandKind.HOLD:
+                ctl.hold(now)
+            else:
+                status = CommandStatus.INVALID
+        except SafetyViolationError:
+            status = CommandStatus.REFUSED
+        except ConfigurationError:
+            status = CommandStatus.INVALID
+        self.channels.commands.answer(seq, kind, status, now)
 
     def after_tick(self, loop, now: float, state, out) -> None:
         ctl = loop.controller

@@ -8,6 +8,14 @@ are consumed (the newest of them becomes the segment start); a waypoint stamped 
 or before the newest accepted one (out of order) or before ``now`` (in the past) is
 dropped and counted. Invalid poses raise :class:`InvalidCommandError` and are counted;
 the previous target is kept.
+
+Receding-horizon chunks (:meth:`TrajectoryBuffer.push_chunk`): a planner re-plans a whole
+horizon (e.g. 50 steps at 50 Hz every 40 ms) that overlaps what is queued. A chunk
+*replaces* every queued waypoint stamped at or after its first future step; its steps
+already in the past are dropped and counted; steps out of order within the chunk reject
+the whole chunk (nothing changes). When the replaced part includes the waypoint the
+target is heading to, the segment restarts from the target at ``now``, so the target is
+continuous at the splice.
 """
 
 from __future__ import annotations
@@ -49,15 +57,61 @@ def validate_target(T: ArrayLike | Pose) -> Array:
     return M
 
 
+_I3 = np.eye(3)
+_BOTTOM = np.array([0.0, 0.0, 0.0, 1.0])
+
+
+def validate_targets(times: ArrayLike, poses: ArrayLike) -> tuple[Array, Array]:
+    """A chunk (times (H,) s, poses (H, 4, 4)) -> checked float64 copies, all at once.
+
+    Same checks as :func:`validate_target` for every pose (vectorised: a 50-step chunk
+    costs about as much as one pose), plus: finite times, strictly increasing.
+    Raises InvalidCommandError naming the first bad step.
+    """
+    try:
+        t = np.array(times, dtype=np.float64)
+        T = np.array(poses, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise InvalidCommandError(f"chunk must be times (H,) and poses (H, 4, 4): {exc}") from None
+    if t.ndim != 1 or t.shape[0] < 1 or T.shape != (t.shape[0], 4, 4):
+        raise InvalidCommandError(f"chunk must be times (H,) and poses (H, 4, 4) with H >= 1, "
+                                  f"got {t.shape} and {T.shape}")
+    if not np.isfinite(t).all():
+        raise InvalidCommandError(f"chunk step {int(np.flatnonzero(~np.isfinite(t))[0])}: time must be finite")
+    bad = np.flatnonzero(np.diff(t) <= 0)
+    if bad.size:
+        raise InvalidCommandError(f"chunk step {int(bad[0]) + 1}: times must be strictly increasing "
+                                  f"({t[bad[0]]:.6f} then {t[bad[0] + 1]:.6f} s)")
+    finite = np.isfinite(T).all(axis=(1, 2))
+    if not finite.all():
+        raise InvalidCommandError(f"chunk step {int(np.flatnonzero(~finite)[0])}: target contains NaN or Inf")
+    bottom = (np.abs(T[:, 3] - _BOTTOM) <= 1e-9).all(axis=1)
+    if not bottom.all():
+        raise InvalidCommandError(f"chunk step {int(np.flatnonzero(~bottom)[0])}: bottom row must be [0, 0, 0, 1]")
+    R = T[:, :3, :3]
+    ortho = (np.abs(np.matmul(R.transpose(0, 2, 1), R) - _I3) <= 1e-6).all(axis=(1, 2))
+    proper = np.abs(np.linalg.det(R) - 1.0) < 1e-6
+    ok = ortho & proper
+    if not ok.all():
+        raise InvalidCommandError(f"chunk step {int(np.flatnonzero(~ok)[0])}: rotation is not orthonormal with det +1")
+    return t, T
+
+
 @dataclass
 class TrajectoryStats:
-    """Counters: accepted waypoints, and each reason for dropping one."""
+    """Counters: accepted waypoints, and each reason for dropping one.
+
+    ``rejected_invalid`` counts rejected commands (one waypoint, or one whole chunk);
+    ``replaced`` counts queued waypoints a newer chunk replaced.
+    """
 
     accepted: int = 0
     rejected_invalid: int = 0
     dropped_out_of_order: int = 0
     dropped_past: int = 0
     consumed: int = 0
+    chunks: int = 0
+    replaced: int = 0
 
 
 class TrajectoryBuffer:
@@ -108,13 +162,62 @@ class TrajectoryBuffer:
             self.stats.accepted += 1
             return True
 
+    def push_chunk(self, times: ArrayLike, poses: ArrayLike, now: float) -> int:
+        """Queue a receding-horizon chunk (times (H,) s, poses (H, 4, 4)) that replaces the
+        queued future from its first step at or after ``now``. Returns the steps accepted.
+
+        Steps before ``now`` are dropped (``dropped_past``); queued waypoints stamped at or
+        after the first accepted step are removed (``replaced``). Raises InvalidCommandError
+        for an invalid pose/time or times not strictly increasing (nothing is changed).
+        """
+        try:
+            t, T = validate_targets(times, poses)
+        except InvalidCommandError:
+            with self._lock:
+                self.stats.rejected_invalid += 1
+            raise
+        now = float(now)
+        with self._lock:
+            st = self.stats
+            st.chunks += 1
+            first = int(np.searchsorted(t, now, side="left"))  # first step at or after now
+            st.dropped_past += first
+            if first == t.shape[0]:
+                return 0
+            self._advance_locked(now)
+            t0 = float(t[first])
+            q = self._queue
+            if not q or q[0][0] >= t0:
+                # Nothing queued, or the waypoint the target heads to is replaced: the new
+                # segment starts at the target now (continuous), not at a stale anchor.
+                self._anchor = self._sample_locked(now)
+                self._anchor_t = now
+            while q and q[-1][0] >= t0:
+                q.pop()
+                st.replaced += 1
+            room = self._capacity - len(q)
+            n = min(t.shape[0] - first, room)
+            for i in range(first, first + n):
+                q.append((float(t[i]), T[i]))
+            st.accepted += n
+            st.dropped_out_of_order += t.shape[0] - first - n  # beyond capacity
+            if n:
+                self._last_push_t = float(t[first + n - 1])
+                self._last_arrival = now
+            return n
+
     def sample(self, now: float) -> Array:
         """The target (4, 4) at time ``now``; holds the last waypoint when the queue is empty."""
         with self._lock:
-            while self._queue and self._queue[0][0] <= now:
-                self._anchor_t, self._anchor = self._queue.popleft()
-                self.stats.consumed += 1
+            self._advance_locked(now)
             return self._sample_locked(now)
+
+    def _advance_locked(self, now: float) -> None:
+        """Consume the waypoints whose time has come (the newest becomes the segment start)."""
+        q = self._queue
+        while q and q[0][0] <= now:
+            self._anchor_t, self._anchor = q.popleft()
+            self.stats.consumed += 1
 
     def _sample_locked(self, now: float) -> Array:
         if not self._queue:
