@@ -14,6 +14,8 @@ DT = 0.001
 
 
 def _qp(panda_model, **kw):
+    # OSQP's time limit is wall-clock: generous here so a loaded machine cannot change the result
+    kw.setdefault("time_limit", 0.01)
     return TorqueQP(7, DT, panda_model.q_min, panda_model.q_max, DQ_MAX, QPConfig(**kw))
 
 
