@@ -1,0 +1,91 @@
+"""``lag-hw eval``: evaluate a policy on the fixed evaluation placements, or reproduce the paper's Table 1.
+
+This module only parses arguments; the work is in :mod:`policies.evaluation.suite`,
+imported when the command runs so ``--help`` stays light.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from lag_hw.errors import ConfigurationError
+
+TASKS = ("flip", "polish_curve")
+POLICIES = ("vision_only", "joint", "sync", "lag", "lag_no_rebase", "lag_const_weights", "force_only")
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "eval", help="evaluate a policy on the fixed evaluation placements, or build the paper's Table 1",
+        description="Run evaluation episodes in virtual time (MuJoCo task scene, 1 kHz impedance controller, the "
+                    "planner at the paper's rates and latencies) on the first N of the 20 fixed evaluation "
+                    "placements, in parallel processes, and write per-episode metrics and aggregates to "
+                    "DIR/results.json. With --table: every method on both tasks, DIR/table.md in the shape of "
+                    "Table 1, the frequency study (DIR/freq_*.png) and rollout videos (DIR/videos/). Checkpoints "
+                    "default to the repository's checkpoints/<task>/{vision,force,joint} when present, else "
+                    "seeded random weights (marked untrained in the results).")
+    p.add_argument("--table", action="store_true", help="run every method on both tasks and write table.md, plots, videos")
+    p.add_argument("--task", default=None, help=f"task; valid: {', '.join(TASKS)}")
+    p.add_argument("--policy", default=None, metavar="NAME", help=f"method; valid: {', '.join(POLICIES)}")
+    p.add_argument("--episodes", type=int, default=20, help="evaluation placements to run, the first N of 20 (default 20)")
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="output directory")
+    p.add_argument("--vision-checkpoint", type=Path, default=None, help="vision policy checkpoint directory")
+    p.add_argument("--force-checkpoint", type=Path, default=None, help="force policy checkpoint directory")
+    p.add_argument("--joint-checkpoint", type=Path, default=None,
+                   help="joint (Training-Time Noise Fusion) model directory, for --policy joint")
+    p.add_argument("--seed", type=int, default=0, help="seed of the diffusion noise and sensor noise (default 0)")
+    p.add_argument("--workers", type=int, default=None, help="episode processes in parallel (default 2, or fewer cores)")
+    p.add_argument("--time-limit", type=float, default=None, metavar="S",
+                   help="episode time limit in simulated seconds (default: the task's own; --table: 15 s)")
+    p.add_argument("--freq-episodes", type=int, default=None, metavar="N",
+                   help="--table: placements per frequency-study point (default 10)")
+    p.add_argument("--quick", action="store_true",
+                   help="tiny smoke run: tiny random networks, 0.5 s episodes (--table: one episode per cell)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.table and (args.task or args.policy):
+        raise ConfigurationError("--table runs every task and policy; leave out --task and --policy")
+    if not args.table:
+        if args.task is None or args.policy is None:
+            raise ConfigurationError("give --task and --policy (or --table)")
+        if args.task not in TASKS:
+            raise ConfigurationError.unknown_name("task", args.task, TASKS)
+        if args.policy not in POLICIES:
+            raise ConfigurationError(f"unknown policy {args.policy!r}; valid choices: {', '.join(POLICIES)}")
+    if args.workers is not None and args.workers < 1:
+        raise ConfigurationError(f"--workers must be >= 1, got {args.workers}")
+    if args.time_limit is not None and not args.time_limit > 0:
+        raise ConfigurationError(f"--time-limit must be > 0 s, got {args.time_limit}")
+    from policies.evaluation.pool import default_workers, torch_threads_for
+    from policies.evaluation import suite
+
+    workers = args.workers if args.workers is not None else default_workers()
+    threads = torch_threads_for(workers)
+    if args.table:
+        limits = None if args.time_limit is None else {t: args.time_limit for t in TASKS}
+        report = suite.evaluate_table(
+            args.out, episodes=args.episodes, seed=args.seed, workers=workers, quick=args.quick,
+            time_limits=limits, progress=not args.no_progress, torch_threads=threads,
+            freq_episodes=args.freq_episodes if args.freq_episodes is not None else suite.TABLE_FREQ_EPISODES)
+        print(report.table.read_text(), end="")
+        print(f"wrote {report.table}, {report.results}, {', '.join(str(p) for p in report.plots)}"
+              + (f", {len(report.videos)} videos in {report.videos[0].parent}" if report.videos else ""))
+        print(f"{report.episodes} episodes in {report.wall_time_s:.0f} s (estimated {report.estimated_wall_time_s:.0f} s)")
+        return 0
+    results = suite.evaluate_policy(
+        args.task, args.policy, args.out, episodes=args.episodes, seed=args.seed, workers=workers,
+        vision_checkpoint=args.vision_checkpoint, force_checkpoint=args.force_checkpoint,
+        joint_checkpoint=args.joint_checkpoint, time_limit_s=args.time_limit, quick=args.quick,
+        progress=not args.no_progress, torch_threads=threads)
+    for a in results.aggregates:
+        cells = ", ".join(f"{k} {100 * v:.1f}%" for k, v in a.columns.items())
+        print(f"{a.task} / {a.method} at {a.inference_hz:g} Hz: {cells} over {a.episodes} episodes "
+              f"(mean {a.mean_wall_time_s:.1f} s wall per episode)")
+    for note in results.notes:
+        print(note)
+    print(f"wrote {Path(args.out) / 'results.json'}")
+    return 0

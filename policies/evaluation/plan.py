@@ -1,0 +1,97 @@
+"""Turning a request (task, method, episodes, checkpoints, rates) into episode specs, and what they will cost.
+
+:func:`make_spec` builds the EpisodeSpec of one episode: the policies from the checkpoints
+(random weights where there are none; tiny networks in ``--quick``), the planner's rates,
+the time limit. :func:`estimate_seconds` predicts the wall time of a list of specs from
+costs measured on the 2-core development machine (seconds of wall time per second of
+simulated time, one torch thread per episode process, default network sizes).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+from policies.evaluation.checkpoints import CheckpointSet
+from policies.evaluation.methods import METHODS
+from policies.evaluation.spec import EpisodeSpec
+
+#: wall s per simulated s at each method's paper rate (measured: lag 1.81, sync 0.96,
+#: vision_only 0.69, force_only 0.75, 2-core shared machine, torch 1 thread, default nets)
+COST_PER_SIM_S: dict[str, float] = {"lag": 1.81, "lag_no_rebase": 1.81, "lag_const_weights": 1.81, "sync": 0.96,
+                                    "joint": 0.96, "vision_only": 0.69, "force_only": 0.75}
+#: wall s per simulated s of physics + 1 kHz control + recorder alone (the part that does not scale with the rate)
+BASE_COST_PER_SIM_S = 0.5
+#: wall s per episode outside the loop (scene, model, planner set-up)
+SETUP_S = 1.0
+#: the paper's rate (Hz) of the component that the cost above was measured at
+PAPER_RATE = {"lag": 25.0, "lag_no_rebase": 25.0, "lag_const_weights": 25.0, "sync": 5.0, "joint": 5.0,
+              "vision_only": 2.0, "force_only": 25.0}
+
+#: --quick: random networks this small (the numbers of the planner tests), so a smoke run takes seconds
+QUICK_POINTS = 64
+
+
+def quick_bundle():
+    """Tiny random networks for smoke runs (shared schedule with 2 DDIM steps)."""
+    from policies.diffusion import NoiseSchedule
+    from policies.nets.force import ForcePolicyConfig
+    from policies.nets.pointnet import PointNetConfig
+    from policies.nets.unet1d import UNetConfig
+    from policies.nets.vision import ReadoutConfig, VisionPolicyConfig
+    from policies.planners import PolicyBundleConfig
+
+    unet = UNetConfig(down_dims=(8, 16), kernel_size=3, n_groups=4, step_embed_dim=8)
+    vision = VisionPolicyConfig(num_points=QUICK_POINTS, encoder=PointNetConfig(hidden=(16,), token_dim=16),
+                                readout=ReadoutConfig(num_queries=2, num_heads=2, ff_dim=16), cond_dim=16, unet=unet)
+    force = ForcePolicyConfig(encoder_hidden=16, cond_dim=8, unet=unet)
+    return PolicyBundleConfig(vision=vision, force=force, schedule=NoiseSchedule(num_inference_steps=2), optimize=False)
+
+
+def make_spec(task: str, method: str, placement: int, seed: int, checkpoints: CheckpointSet, *,
+              time_limit_s: float | None = None, rates: dict[str, float] | None = None, quick: bool = False,
+              torch_threads: int = 1) -> EpisodeSpec:
+    """The spec of one episode. ``rates``: PlannerConfig rate fields to override (e.g. {"force_hz": 5.0}).
+
+    quick: tiny random networks (:func:`quick_bundle`); ``checkpoints`` must then be empty.
+    """
+    from lag_hw.errors import ConfigurationError
+    from policies.planners import PlannerConfig, PolicyBundleConfig
+    from policies.vision.pointcloud import PointCloudConfig
+
+    planner = PlannerConfig(**(rates or {}))
+    if quick:
+        if checkpoints.vision or checkpoints.force or checkpoints.joint:
+            raise ConfigurationError("--quick runs tiny random networks; leave out the checkpoints")
+        bundle = quick_bundle()
+        planner = planner.model_copy(update={"point_cloud": PointCloudConfig(num_points=QUICK_POINTS,
+                                                                             voxel_size=0.02)})
+    else:
+        bundle = PolicyBundleConfig(vision_checkpoint=checkpoints.vision, force_checkpoint=checkpoints.force)
+        points = vision_points(checkpoints.vision)
+        if points is not None:
+            planner = planner.model_copy(update={"point_cloud": planner.point_cloud.model_copy(
+                update={"num_points": points})})
+    return EpisodeSpec(task=task, placement=placement, method=method, seed=seed, time_limit_s=time_limit_s,
+                       planner=planner, bundle=bundle, torch_threads=torch_threads,
+                       joint_checkpoint=checkpoints.joint if METHODS[method].needs_joint else None)
+
+
+def vision_points(vision_checkpoint: Path | None) -> int | None:
+    """Points per cloud the vision checkpoint takes (None without one)."""
+    if vision_checkpoint is None:
+        return None
+    from policies.checkpoint import read_config
+
+    return int(read_config(vision_checkpoint).policy.num_points)
+
+
+def estimate_seconds(specs: Sequence[EpisodeSpec], workers: int, default_limits: dict[str, float]) -> float:
+    """Predicted wall time (s) of running ``specs`` on ``workers`` processes, every episode to its time limit."""
+    total = 0.0
+    for s in specs:
+        limit = s.time_limit_s if s.time_limit_s is not None else default_limits[s.task]
+        rate = METHODS[s.method].inference_hz(s.planner)
+        scaled = BASE_COST_PER_SIM_S + (COST_PER_SIM_S[s.method] - BASE_COST_PER_SIM_S) * rate / PAPER_RATE[s.method]
+        total += SETUP_S + limit * scaled
+    return total / max(1, workers)

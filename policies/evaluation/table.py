@@ -1,0 +1,58 @@
+"""The Markdown table in the shape of the paper's Table 1 (Policy, Modular, Inference Hz, Push, Flip, Contact, Score).
+
+One row per method (in :data:`~policies.evaluation.methods.TABLE_METHODS` order) at the
+method's table rate; a cell is the aggregate over that method's episodes on the task
+("n/a" when the task was not run). A method that could not be run (e.g. no joint model)
+keeps its row, every cell "missing", and its reason goes into the notes under the table.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+from policies.evaluation.methods import METHODS, TABLE_METHODS
+from policies.evaluation.results import TASK_COLUMNS, Aggregate
+
+HEADER = ("Policy", "Modular", "Inference Hz", "Push", "Flip", "Contact", "Score")
+COLUMN_TASK = {col: task for task, cols in TASK_COLUMNS.items() for col, _ in cols}
+
+
+def _modular(flag: bool | None) -> str:
+    return "--" if flag is None else ("✓" if flag else "✗")
+
+
+def _hz(hz: float) -> str:
+    return f"{hz:g} Hz"
+
+
+def format_table(aggregates: Sequence[Aggregate], rates: Mapping[str, float],
+                 missing: Mapping[str, str] | None = None, notes: Sequence[str] = (),
+                 methods: Sequence[str] = TABLE_METHODS) -> str:
+    """Markdown of the table.
+
+    rates: method -> its table rate (Hz); only aggregates at that rate fill the row.
+    missing: method -> why it was not run. notes: lines printed under the table.
+    """
+    missing = dict(missing or {})
+    rows = ["| " + " | ".join(HEADER) + " |", "|" + "|".join(["---"] + [":---:"] * (len(HEADER) - 1)) + "|"]
+    for name in methods:
+        m = METHODS[name]
+        rate = rates[name]
+        cells: list[str] = []
+        for col in HEADER[3:]:
+            if name in missing:
+                cells.append("missing")
+                continue
+            agg = next((a for a in aggregates if a.method == name and a.task == COLUMN_TASK[col]
+                        and abs(a.inference_hz - rate) < 1e-9), None)
+            cells.append("n/a" if agg is None else f"{100.0 * agg.columns[col]:.1f}%")
+        rows.append("| " + " | ".join([m.label, _modular(m.modular), _hz(rate), *cells]) + " |")
+    lines = list(rows)
+    episodes = sorted({a.episodes for a in aggregates if a.method in methods})
+    if episodes:
+        lines += ["", "Episodes per cell: " + ", ".join(str(n) for n in episodes) + "."]
+    for name in methods:
+        if name in missing:
+            lines.append(f"{METHODS[name].label}: missing ({missing[name]}).")
+    lines += list(notes)
+    return "\n".join(lines) + "\n"
