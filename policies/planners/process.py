@@ -12,7 +12,8 @@ Only names and config JSON cross the process boundary (:class:`~policies.planner
 data goes through shared memory; the camera is rendered in the planner process, so neither
 inference nor rendering can take the loop's GIL.
 
-:func:`run_with_planner` runs one episode and returns a :class:`PlannerRunSummary`;
+:func:`run_with_planner` runs one episode and returns its summary
+(:class:`~policies.planners.process_report.PlannerRunSummary`, as a JSON-ready dict);
 :class:`PlannerRun` is the same in steps (start, wait, close), e.g. to inject a fault while
 it runs. With random weights (no checkpoint) the policy output is physically meaningless:
 the controller's safety layer (workspace box, speed limit) keeps the arm safe, which is
@@ -26,92 +27,23 @@ import json
 import math
 import multiprocessing as mp
 import os
-import signal
 import time
 import uuid
-from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from lag_hw.config import SystemConfig
-from lag_hw.errors import ConfigurationError, LagHwError
+from lag_hw.errors import ConfigurationError
 from policies.planners.bundle import PolicyBundleConfig
 from policies.planners.config import PLANNER_NAMES, PlannerConfig
+from policies.planners.process_report import ModeChange, PlannerProcessError, PlannerRunSummary, exit_text
 
 FT_SOURCES = ("sim", "can")
 #: s the loop keeps running after the watchdog stopped the arm, once the planner died
 STOP_OBSERVE_S = 0.3
-
-
-class PlannerProcessError(LagHwError):
-    """The planner process failed or died. ``exit_code``: its exit status (negative: killed by that signal);
-    ``summary``: what the loop's side saw (a :class:`PlannerRunSummary`), when the loop ran."""
-
-    def __init__(self, message: str, *, exit_code: int | None, summary: "PlannerRunSummary | None" = None) -> None:
-        super().__init__(message)
-        self.exit_code, self.summary = exit_code, summary
-
-
-@dataclass(frozen=True)
-class ModeChange:
-    """The controller entered ``mode`` at ``t`` s after the loop started."""
-
-    t: float
-    mode: str
-
-
-@dataclass
-class PlannerRunSummary:
-    """One run, as the loop's process saw it, plus the planner process's own counters (``planner``).
-
-    waypoints: received by the loop (accepted, dropped past / out of order, rejected
-    invalid or while faulted, lost in the ring). ft: samples published to the planner,
-    force norm range (N). after_planner_exit: set when the planner died: loop cycles run
-    since, modes seen, TCP drift (m) from the death to the end.
-    """
-
-    planner_name: str
-    ft_source: str
-    seconds: float
-    wall_s: float
-    loop: dict
-    final_mode: str
-    fault: str | None
-    watchdog_stops: int
-    modes: list[ModeChange]
-    waypoints: dict[str, int]
-    ft: dict
-    planner: dict = field(default_factory=dict)
-    planner_exit_code: int | None = None
-    after_planner_exit: dict | None = None
-    video: dict | None = None
-
-    def as_dict(self) -> dict:
-        return {"planner_name": self.planner_name, "ft_source": self.ft_source, "seconds": self.seconds,
-                "wall_s": round(self.wall_s, 3), "loop": self.loop, "final_mode": self.final_mode, "fault": self.fault,
-                "watchdog_stops": self.watchdog_stops, "modes": [[round(m.t, 3), m.mode] for m in self.modes],
-                "waypoints": self.waypoints, "ft": self.ft, "planner": self.planner,
-                "planner_exit_code": self.planner_exit_code, "after_planner_exit": self.after_planner_exit,
-                "video": self.video, "note": self.note}
-
-    @property
-    def note(self) -> str | None:
-        if "random" in self.planner.get("weights", ()):
-            return ("random policy weights (no checkpoint): the motion is physically meaningless; "
-                    "the controller's workspace box and speed limit bound it")
-        return None
-
-
-def _exit_text(code: int | None) -> str:
-    if code is None:
-        return "still running"
-    if code < 0:
-        try:
-            return f"exit code {code} (killed by {signal.Signals(-code).name})"
-        except ValueError:
-            return f"exit code {code}"
-    return f"exit code {code}"
+#: s between two looks at the planner process and the controller's mode (this thread shares the loop's GIL)
+POLL_S = 0.01
 
 
 class PlannerRun:
@@ -257,8 +189,12 @@ class PlannerRun:
         if not self._modes or self._modes[-1].mode != m:
             self._modes.append(ModeChange(time.monotonic() - self._t_loop0, m))
 
-    def _receive(self) -> dict | None:
-        if self._conn is None or not self._conn.poll():
+    def _receive(self, timeout: float = 0.0) -> dict | None:
+        """The next message, waiting up to ``timeout`` s (blocked in the kernel, not holding the GIL)."""
+        if self._conn is None:
+            time.sleep(timeout)
+            return None
+        if not self._conn.poll(timeout):
             return None
         try:
             return json.loads(self._conn.recv_bytes().decode())
@@ -270,7 +206,7 @@ class PlannerRun:
         """Wait for message ``kind`` from the planner, watching the loop's mode; raise if it fails or dies."""
         deadline = time.monotonic() + timeout
         while True:
-            msg = self._receive()
+            msg = self._receive(POLL_S)
             if msg is not None:
                 if msg["kind"] == kind:
                     return msg
@@ -288,14 +224,13 @@ class PlannerRun:
                                           exit_code=None, summary=self.summary() if self.loop else None)
             if self.loop is not None and self.loop.running:
                 self._note_mode()
-            time.sleep(0.005)
 
     def _child_failed(self, msg: dict) -> None:
         self.process.join(5.0)
-        text = f"planner process failed ({_exit_text(self.process.exitcode)}): {msg['type']}: {msg['message']}"
+        text = f"planner process failed ({exit_text(self.process.exitcode)}): {msg['type']}: {msg['message']}"
         if msg["type"] == "ConfigurationError":
             raise ConfigurationError(text)
-        raise PlannerProcessError(text + "\n" + msg.get("traceback", ""), exit_code=self.process.exitcode,
+        raise PlannerProcessError(text, exit_code=self.process.exitcode, traceback=msg.get("traceback"),
                                   summary=self._after_death() if self.loop is not None and self.loop.running else None)
 
     def _child_died(self) -> None:
@@ -310,7 +245,7 @@ class PlannerRun:
                     f"{' -> '.join(a['modes_seen'])}")
             if a["drift_after_stop_m"] is not None:
                 what += f", TCP drift {a['drift_after_stop_m'] * 1e3:.2f} mm in the {STOP_OBSERVE_S:.1f} s after the stop"
-        raise PlannerProcessError(f"planner process {self.planner_name!r} died ({_exit_text(code)}) {when}{what}",
+        raise PlannerProcessError(f"planner process {self.planner_name!r} died ({exit_text(code)}) {when}{what}",
                                   exit_code=code, summary=summary)
 
     def _tcp_position(self) -> np.ndarray | None:
@@ -335,7 +270,7 @@ class PlannerRun:
             if mode in ("stop", "fault"):
                 p_stop = self._tcp_position()
                 break
-            time.sleep(0.002)
+            time.sleep(POLL_S)
         time.sleep(STOP_OBSERVE_S)
         self._note_mode()
         p_end = self._tcp_position()
