@@ -142,7 +142,7 @@ class Trainer:
         try:
             while self.step < end:
                 loss = self._train_step(model)
-                if self.step % c.log_every == 0 or self.step == end:
+                if self.step % c.log_every == 0 or self.step == self.total_steps:
                     self._log(distributed.all_mean(loss, ctx))
                 bar.update(1)
                 bar.set_postfix(loss=f"{self.losses[-1]:.4f}" if self.losses else f"{loss:.4f}")
