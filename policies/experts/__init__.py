@@ -1,0 +1,1 @@
+"""Scripted experts (placeholder docstring)."""
