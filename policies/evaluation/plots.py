@@ -38,6 +38,7 @@ def plot_frequency(aggregates: Sequence[Aggregate], method: str, tasks: Sequence
                 ax.annotate(f"{100.0 * y:.0f}", (x, 100.0 * y), textcoords="offset points", xytext=(0, 4),
                             ha="center", fontsize=7)
         ax.set_xscale("log")
+        ax.minorticks_off()
         rates = sorted({a.inference_hz for a in aggregates if a.method == method and a.task == task})
         ax.set_xticks(rates, [f"{r:g}" for r in rates])
         ax.set_ylim(-5, 105)

@@ -96,10 +96,10 @@ def _settings(seed: int, workers: int, wall: float, ckpts_for: dict[str, Checkpo
 
 @dataclass
 class TablePlan:
-    """The jobs of a table run, the methods left out (with why), and the table rate of each method."""
+    """The jobs of a table run, the methods left out per task (method -> task -> why), the checkpoints used."""
 
     jobs: list[Job] = field(default_factory=list)
-    missing: dict[str, str] = field(default_factory=dict)
+    missing: dict[str, dict[str, str]] = field(default_factory=dict)
     checkpoints: dict[str, CheckpointSet] = field(default_factory=dict)
 
 
@@ -128,7 +128,7 @@ def plan_table(out: Path, *, episodes: int = 20, freq_episodes: int = TABLE_FREQ
 
         for method in TABLE_METHODS:
             if METHODS[method].needs_joint and ckpts.joint is None:
-                plan.missing[method] = ("no joint model (Training-Time Noise Fusion) found: train one with "
+                plan.missing.setdefault(method, {})[task] = ("no joint model (Training-Time Noise Fusion) found: train one with "
                                         "'lag-hw train' (kind joint) into checkpoints/<task>/joint")
                 continue
             for k in range(episodes):

@@ -3,7 +3,7 @@
 One row per method (in :data:`~policies.evaluation.methods.TABLE_METHODS` order) at the
 method's table rate; a cell is the aggregate over that method's episodes on the task
 ("n/a" when the task was not run). A method that could not be run (e.g. no joint model)
-keeps its row, every cell "missing", and its reason goes into the notes under the table.
+keeps its row with its cells of that task "missing", and the reason goes into the notes under the table.
 """
 
 from __future__ import annotations
@@ -26,12 +26,12 @@ def _hz(hz: float) -> str:
 
 
 def format_table(aggregates: Sequence[Aggregate], rates: Mapping[str, float],
-                 missing: Mapping[str, str] | None = None, notes: Sequence[str] = (),
+                 missing: Mapping[str, Mapping[str, str]] | None = None, notes: Sequence[str] = (),
                  methods: Sequence[str] = TABLE_METHODS) -> str:
     """Markdown of the table.
 
     rates: method -> its table rate (Hz); only aggregates at that rate fill the row.
-    missing: method -> why it was not run. notes: lines printed under the table.
+    missing: method -> task -> why it was not run. notes: lines printed under the table.
     """
     missing = dict(missing or {})
     rows = ["| " + " | ".join(HEADER) + " |", "|" + "|".join(["---"] + [":---:"] * (len(HEADER) - 1)) + "|"]
@@ -40,7 +40,7 @@ def format_table(aggregates: Sequence[Aggregate], rates: Mapping[str, float],
         rate = rates[name]
         cells: list[str] = []
         for col in HEADER[3:]:
-            if name in missing:
+            if COLUMN_TASK[col] in missing.get(name, {}):
                 cells.append("missing")
                 continue
             agg = next((a for a in aggregates if a.method == name and a.task == COLUMN_TASK[col]
@@ -52,7 +52,9 @@ def format_table(aggregates: Sequence[Aggregate], rates: Mapping[str, float],
     if episodes:
         lines += ["", "Episodes per cell: " + ", ".join(str(n) for n in episodes) + "."]
     for name in methods:
-        if name in missing:
-            lines.append(f"{METHODS[name].label}: missing ({missing[name]}).")
+        reasons = missing.get(name, {})
+        for reason in dict.fromkeys(reasons.values()):
+            tasks = ", ".join(t for t, r in reasons.items() if r == reason)
+            lines.append(f"{METHODS[name].label} on {tasks}: missing ({reason}).")
     lines += list(notes)
     return "\n".join(lines) + "\n"

@@ -1,0 +1,75 @@
+"""The Table 1 writer on fixed results, the results file round trip, and the table plan."""
+
+from __future__ import annotations
+
+import pytest
+
+from lag_hw.errors import ConfigurationError
+from policies.evaluation.results import EpisodeResult, RunResults, aggregate, read_results, write_results
+from policies.evaluation.table import format_table
+
+RATES = {"vision_only": 2.0, "joint": 5.0, "sync": 5.0, "lag": 25.0, "lag_no_rebase": 25.0, "lag_const_weights": 25.0}
+
+
+def episode(task: str, method: str, placement: int, hz: float, **metrics) -> EpisodeResult:
+    return EpisodeResult(task=task, method=method, placement=placement, seed=0, inference_hz=hz,
+                         metrics={"success": False, **metrics}, ended="time_limit", sim_time_s=15.0,
+                         wall_time_s=20.0, workers={}, waypoints_delivered=100, waypoints_pushed=50, sink={},
+                         controller_mode="track", controller_fault=None, controller={})
+
+
+def fixed_results() -> RunResults:
+    eps = [
+        episode("flip", "vision_only", 0, 2.0, push=True, flip=0.0, score=0.0),
+        episode("flip", "vision_only", 1, 2.0, push=True, flip=0.5, score=0.5),
+        episode("polish_curve", "vision_only", 0, 2.0, contact=True, score=0.25),
+        episode("polish_curve", "vision_only", 1, 2.0, contact=False, score=0.0),
+        episode("flip", "lag", 0, 25.0, push=True, flip=1.0, score=1.0),
+        episode("flip", "lag", 1, 25.0, push=False, flip=0.5, score=0.5),
+        episode("polish_curve", "lag", 0, 25.0, contact=True, score=0.75),
+        episode("polish_curve", "lag", 1, 25.0, contact=True, score=1.0),
+        # a frequency-study point: lag at 5 Hz must not enter the 25 Hz row
+        episode("flip", "lag", 0, 5.0, push=False, flip=0.0, score=0.0),
+        episode("flip", "sync", 0, 5.0, push=True, flip=0.0, score=0.0),
+        episode("flip", "joint", 0, 5.0, push=True, flip=0.5, score=0.5),
+        episode("flip", "sync", 1, 5.0, push=True, flip=1.0, score=1.0),
+    ]
+    return RunResults(episodes=eps, notes=["A note."])
+
+
+EXPECTED = """\
+| Policy | Modular | Inference Hz | Push | Flip | Contact | Score |
+|---|:---:|:---:|:---:|:---:|:---:|:---:|
+| RISE (vision policy) | -- | 2 Hz | 100.0% | 25.0% | 50.0% | 12.5% |
+| Training Noise Fusion | ✗ | 5 Hz | 100.0% | 50.0% | missing | missing |
+| Synchronous Composition | ✓ | 5 Hz | 100.0% | 50.0% | n/a | n/a |
+| LAG-Fusion (ours) | ✓ | 25 Hz | 50.0% | 75.0% | 100.0% | 87.5% |
+| LAG-Fusion w/o rebase | ✓ | 25 Hz | n/a | n/a | n/a | n/a |
+| LAG-Fusion w/ constant weights | ✓ | 25 Hz | n/a | n/a | n/a | n/a |
+
+Episodes per cell: 1, 2.
+Training Noise Fusion on polish_curve: missing (no joint model).
+A note.
+"""
+
+
+def test_table_of_fixed_results():
+    results = fixed_results()
+    text = format_table(aggregate(results.episodes), RATES, {"joint": {"polish_curve": "no joint model"}}, results.notes)
+    assert text == EXPECTED
+
+
+def test_results_round_trip_recomputes_aggregates(tmp_path):
+    path = write_results(tmp_path / "r.json", fixed_results())
+    back = read_results(path)
+    assert back.episodes == fixed_results().episodes
+    lag25 = next(a for a in back.aggregates if a.method == "lag" and a.task == "flip" and a.inference_hz == 25.0)
+    assert lag25.columns == {"Push": 0.5, "Flip": 0.75} and lag25.episodes == 2
+    assert len(back.aggregates) == 7
+
+
+def test_malformed_results_name_the_field(tmp_path):
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"format": "lag-hw-eval/1", "episodes": [{"task": "flip"}]}')
+    with pytest.raises(ConfigurationError, match=r"results\.episodes\.0\.method"):
+        read_results(bad)
