@@ -24,6 +24,7 @@ within limits and within one rate step of the previous one.
 from __future__ import annotations
 
 import enum
+import math
 import threading
 from dataclasses import dataclass
 
@@ -120,6 +121,15 @@ class ImpedanceController:
         self.buffer: TrajectoryBuffer | None = None
         self.shaper: TargetShaper | None = None
         self.tau_prev = np.zeros(n)
+        # per-tick constants (the tick avoids recomputing them: numpy call overhead dominates)
+        sc = self.config.safety
+        self._speed = (sc.max_tcp_speed, sc.max_tcp_angular_speed)
+        self._v_fault = sc.tcp_speed_fault_factor * sc.max_tcp_speed
+        self._q_lo_hard = self.q_min - sc.joint_limit_tolerance
+        self._q_hi_hard = self.q_max + sc.joint_limit_tolerance
+        self._q_lo_soft = self.q_min + sc.joint_soft_margin
+        self._q_hi_soft = self.q_max - sc.joint_soft_margin
+        self._contact_sq = None if sc.contact_force_threshold is None else sc.contact_force_threshold ** 2
 
     # ---------------------------------------------------------------- setup and commands
     def reset(self, state: ArmState, now: float) -> None:
@@ -209,17 +219,17 @@ class ImpedanceController:
         self._check_ft(wrench, now)
         self._check_limits(terms, now)
         mode = self._select_mode(now, terms)
-        speed = (cfg.max_tcp_speed, cfg.max_tcp_angular_speed)
         if mode is Mode.TRACK:
             T_cmd = self.shaper.step(self.buffer.sample(now), self.dt)
-            tau_d = self.impedance.step(terms, T_cmd, self.dt, speed)
+            tau_d = self.impedance.step(terms, T_cmd, self.dt, self._speed)
         elif mode is Mode.HOLD:
-            tau_d = self.impedance.step(terms, self.shaper.T, self.dt, speed)
+            tau_d = self.impedance.step(terms, self.shaper.T, self.dt, self._speed)
         else:
             # The gain ramp runs on time, whatever the mode: requested gains arrive after ramp_time.
             self.impedance.gains.advance(self.dt)
             tau_d = self.impedance.hold_torque(terms, self._hold_q, cfg.hold_stiffness)
-        tau_d = tau_d + joint_limit_repulsion(q, dq, self.q_min, self.q_max, cfg)
+        if not ((q > self._q_lo_soft) & (q < self._q_hi_soft)).all():  # a joint in its soft zone
+            tau_d = tau_d + joint_limit_repulsion(q, dq, self.q_min, self.q_max, cfg)
         lo, hi = self.limiter.bounds(self.tau_prev)
         used = False
         if self.config.qp.enabled:
@@ -269,29 +279,31 @@ class ImpedanceController:
     def _check_ft(self, wrench: WrenchSample | None, now: float) -> None:
         # Freshness is judged by the caller on the sensor's own clock (ControlLoop reads
         # ForceTorqueSensor.read_latest(ft_max_age)): a simulated sensor stamps sim time.
-        cfg = self.config.safety
         self._wrench = wrench
         fresh = wrench is not None and wrench.valid
         self._ft_fresh = fresh or not self.expects_ft
         if self.expects_ft and not fresh:
             self.stats.ft_stale_ticks += 1
-        if fresh and cfg.contact_force_threshold is not None:
-            f = float(np.linalg.norm(wrench.force))
-            if f > cfg.contact_force_threshold:
-                self._trip("contact_force", f"contact force {f:.1f} N above {cfg.contact_force_threshold:.1f} N", now)
+        if fresh and self._contact_sq is not None:
+            fx, fy, fz = wrench.force.tolist()
+            f2 = fx * fx + fy * fy + fz * fz
+            if f2 > self._contact_sq:
+                thr = self.config.safety.contact_force_threshold
+                self._trip("contact_force", f"contact force {math.sqrt(f2):.1f} N above {thr:.1f} N", now)
 
     def _limit_violations(self, terms: ModelTerms) -> list[str]:
         cfg = self.config.safety
         out = []
-        tol = cfg.joint_limit_tolerance
-        outside = (terms.q < self.q_min - tol) | (terms.q > self.q_max + tol)
-        for i in (np.flatnonzero(outside) if outside.any() else ()):
-            out.append(f"joint {self.description.joint_names[i]} at {terms.q[i]:.4f} rad outside "
-                       f"[{self.q_min[i]:.4f}, {self.q_max[i]:.4f}]")
-        v = terms.J[:3] @ terms.dq
-        v_fault = cfg.tcp_speed_fault_factor * cfg.max_tcp_speed
-        if float(v @ v) > v_fault * v_fault:
-            out.append(f"TCP speed {float(np.linalg.norm(v)):.3f} m/s above {v_fault:.3f} m/s")
+        q = terms.q
+        outside = (q < self._q_lo_hard) | (q > self._q_hi_hard)
+        if outside.any():
+            for i in np.flatnonzero(outside):
+                out.append(f"joint {self.description.joint_names[i]} at {q[i]:.4f} rad outside "
+                           f"[{self.q_min[i]:.4f}, {self.q_max[i]:.4f}]")
+        vx, vy, vz = (terms.J[:3] @ terms.dq).tolist()
+        v2 = vx * vx + vy * vy + vz * vz
+        if v2 > self._v_fault * self._v_fault:
+            out.append(f"TCP speed {math.sqrt(v2):.3f} m/s above {self._v_fault:.3f} m/s")
         p = terms.T_base_tcp[:3, 3]
         if not self.shaper.inside_workspace(p):
             out.append(f"TCP at {np.round(p, 4).tolist()} m outside workspace "

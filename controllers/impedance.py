@@ -64,6 +64,7 @@ class GainRamp:
         self._x = _gain_vector(gains)
         self._start = self._x.copy()
         self._goal = self._x.copy()
+        self._moving = False  # _x != _goal (kept as a flag: advance() runs every tick)
         self.ramp_time = ramp_time
 
     def set(self, gains: ImpedanceGains | dict) -> ImpedanceGains:
@@ -74,12 +75,14 @@ class GainRamp:
         self._goal = _gain_vector(g)
         if self.ramp_time <= 0:
             self._x = self._goal.copy()
+        self._moving = not np.array_equal(self._x, self._goal)
         return g
 
     def advance(self, dt: float) -> Array:
-        if self.ramp_time > 0 and not np.array_equal(self._x, self._goal):
+        if self._moving:
             step = np.abs(self._goal - self._start) * (dt / self.ramp_time)
             self._x = self._x + np.clip(self._goal - self._x, -step, step)
+            self._moving = not np.array_equal(self._x, self._goal)
         return self._x
 
     @property
@@ -89,7 +92,7 @@ class GainRamp:
 
     @property
     def ramping(self) -> bool:
-        return not np.array_equal(self._x, self._goal)
+        return self._moving
 
 
 @dataclass
@@ -113,6 +116,18 @@ class CartesianImpedance:
         self.posture = np.asarray(posture, dtype=np.float64).copy()
         self.last: ImpedanceTerms | None = None
         self._reg = _LAMBDA_REG * np.eye(6)
+        from scipy.linalg.lapack import dposv  # SPD solve: a third of np.linalg.inv's time
+
+        self._dposv, self._eye6 = dposv, np.eye(6)
+        self._x_seen: Array | None = None
+
+    def _update_gain_terms(self, x: Array) -> None:
+        """K (6,), 2 zeta sqrt(K) (6,), k_ns and its damping 2 sqrt(k_ns) from the gain vector."""
+        self._x_seen = x
+        self._K = x[:6].copy()
+        self._2zeta_sqrtK = 2.0 * float(x[6]) * np.sqrt(self._K)
+        self._k_ns = float(x[7])
+        self._d_ns = 2.0 * math.sqrt(self._k_ns)
 
     def set_gains(self, gains: ImpedanceGains | dict) -> ImpedanceGains:
         g = self.gains.set(gains)
@@ -121,9 +136,10 @@ class CartesianImpedance:
 
     def task_error(self, T_base_tcp: Array, T_target: Array) -> Array:
         """e (6,) = [position error m; rotation vector rad], each clipped to its limit."""
-        e_p = clip_norm(T_target[:3, 3] - T_base_tcp[:3, 3], self.limits.max_position_error)
-        e_r = clip_norm(so3_log(T_target[:3, :3] @ T_base_tcp[:3, :3].T), self.limits.max_orientation_error)
-        return np.concatenate([e_p, e_r])
+        e = np.empty(6)
+        e[:3] = clip_norm(T_target[:3, 3] - T_base_tcp[:3, 3], self.limits.max_position_error)
+        e[3:] = clip_norm(so3_log(T_target[:3, :3] @ T_base_tcp[:3, :3].T), self.limits.max_orientation_error)
+        return e
 
     def compensation_torque(self, terms: ModelTerms) -> Array:
         g, c = self.compensation.gravity, self.compensation.coriolis
@@ -143,37 +159,43 @@ class CartesianImpedance:
         force/torque opposes the excess speed (the target itself is already speed-limited).
         """
         x = self.gains.advance(dt)
-        K, zeta, k_ns = x[:6], x[6], x[7]
+        if x is not self._x_seen:  # gains moved: refresh what depends on them only
+            self._update_gain_terms(x)
+        K, k_ns = self._K, self._k_ns
         J, Minv = terms.J, terms.Minv
         JMinv = J @ Minv
         Lambda_inv = JMinv @ J.T
-        Lambda = np.linalg.inv(Lambda_inv + self._reg)
+        _, Lambda, info = self._dposv(Lambda_inv + self._reg, self._eye6)
+        if info != 0:  # not positive definite (non-finite input): the general inverse decides
+            Lambda = np.linalg.inv(Lambda_inv + self._reg)
         if self.damping_model == "mass_aware":
-            D = 2.0 * zeta * np.sqrt(K * np.maximum(Lambda.diagonal(), 0.0))
+            D = self._2zeta_sqrtK * np.sqrt(np.maximum(Lambda.diagonal(), 0.0))
         else:
-            D = 2.0 * zeta * np.sqrt(K)
+            D = self._2zeta_sqrtK
         # Discrete-time stability of the damping at period dt: keep lambda_max(D Lambda^-1) dt
         # below 1 (bounded by its trace); binds only near singular or very light configurations.
-        load = dt * float(D @ Lambda_inv.diagonal())
+        dt_Linv = dt * Lambda_inv.diagonal()
+        load = float(D @ dt_Linv)
         if load > 1.0:
             D = D / load
         v = J @ terms.dq
         e = self.task_error(terms.T_base_tcp, T_target)
         F = K * e - D * v
         if speed_limits is not None:
-            F += self._speed_barrier(v, D, speed_limits, dt * Lambda_inv.diagonal())
-        tau_task = J.T @ F
-        tau0 = k_ns * (self.posture - terms.q) - 2.0 * math.sqrt(k_ns) * terms.dq
-        # N tau0 = tau0 - J^T Jbar^T tau0, Jbar^T = Lambda J M^-1 (M^-1 symmetric)
+            self._speed_barrier(F, v, D, speed_limits, dt_Linv)
+        # posture torque projected into the nullspace: N tau0 = tau0 - J^T Jbar^T tau0,
+        # Jbar^T = Lambda J M^-1 (M^-1 symmetric)
+        tau0 = k_ns * (self.posture - terms.q) - self._d_ns * terms.dq
         tau_ns = tau0 - J.T @ (Lambda @ (JMinv @ tau0))
         lim = self.gains.requested.nullspace_torque_max
         tau_ns = np.minimum(np.maximum(tau_ns, -lim), lim)
+        tau_task = J.T @ F
         self.last = ImpedanceTerms(error=e, force=F, nullspace=tau_ns)
         return tau_task + tau_ns + self.compensation_torque(terms)
 
     @staticmethod
-    def _speed_barrier(v: Array, D: Array, limits: tuple[float, float], dt_Linv: Array) -> Array:
-        """-B (|v| - v_max) v/|v| for the translational and rotational parts above their limits.
+    def _speed_barrier(F: Array, v: Array, D: Array, limits: tuple[float, float], dt_Linv: Array) -> None:
+        """Adds -B (|v| - v_max) v/|v| to F (6,) for the translational and rotational parts above their limits.
 
         B is ``_BARRIER_GAIN`` times the largest damping of that part (N s/m, N m s/rad), which
         starts 5 % below the limit so the measured speed stays at or under it. Like the
@@ -181,15 +203,14 @@ class CartesianImpedance:
         the part) <= 1 (``dt_Linv`` = dt diag(Lambda^-1), (6,)); a larger barrier rang in a
         limit cycle around the limit (a 90 deg turn at 1 rad/s peaked at 1.3 rad/s).
         """
-        F = np.zeros(6)
-        for sl, v_max in ((slice(0, 3), limits[0]), (slice(3, 6), limits[1])):
-            vs = v[sl]
-            speed = math.sqrt(float(vs @ vs))
+        vx, vy, vz, wx, wy, wz = v.tolist()
+        for i, speed, v_max in ((0, math.sqrt(vx * vx + vy * vy + vz * vz), limits[0]),
+                                (3, math.sqrt(wx * wx + wy * wy + wz * wz), limits[1])):
             onset = 0.95 * v_max
             if speed > onset:
+                sl = slice(i, i + 3)
                 B = min(_BARRIER_GAIN * float(D[sl].max()), 1.0 / max(float(dt_Linv[sl].sum()), 1e-12))
-                F[sl] = -B * (speed - onset) * vs / speed
-        return F
+                F[sl] -= (B * (speed - onset) / speed) * v[sl]
 
     def hold_torque(self, terms: ModelTerms, q_hold: Array, stiffness: float) -> Array:
         """Joint-space hold: compensation + k (q_hold - q) - 2 sqrt(k M_ii) dq (n,) N m.

@@ -29,9 +29,9 @@ from lag_hw.errors import ConfigurationError
 Array = NDArray[np.float64]
 
 
-@dataclass(frozen=True)
+@dataclass(slots=True)
 class ModelTerms:
-    """Model terms at one state; see the module docstring for frames and shapes."""
+    """Model terms at one state; see the module docstring for frames and shapes (treat as read-only)."""
 
     q: Array
     dq: Array
@@ -87,6 +87,9 @@ class RobotModel:
         self.q_max = np.array(model.upperPositionLimit, dtype=np.float64)
         self._lwa = pin.ReferenceFrame.LOCAL_WORLD_ALIGNED
         self._lower = np.tril_indices(self.n, -1)
+        from scipy.linalg.lapack import dposv
+
+        self._dposv, self._eye = dposv, np.eye(self.n)
         # Older bindings fill only the upper triangle of crba / computeMinverse; check once.
         q_test = np.clip(np.linspace(0.1, 0.7, self.n), self.q_min, self.q_max)
         pin.computeAllTerms(model, self.data, q_test, np.zeros(self.n))
@@ -108,20 +111,29 @@ class RobotModel:
         return a
 
     def compute(self, q: ArrayLike, dq: ArrayLike) -> ModelTerms:
-        """Every term at (q (n,) rad, dq (n,) rad/s) in one pass (about 10 us)."""
+        """Every term at (q (n,) rad, dq (n,) rad/s) in one pass (about 15 us).
+
+        One ``computeAllTerms`` (kinematics, joint Jacobians, M, nle, g), the TCP frame only,
+        and M^-1 by a Cholesky solve of M (LAPACK ``dposv``: M is symmetric positive definite).
+        """
         pin, m, d = self._pin, self.model, self.data
         q, dq = self._check(q), self._check(dq, "dq")
-        pin.computeAllTerms(m, d, q, dq)  # kinematics, joint Jacobians, M (crba), nle, g
-        pin.updateFramePlacements(m, d)
-        J = pin.getFrameJacobian(m, d, self._tcp_id, self._lwa).copy()
+        pin.computeAllTerms(m, d, q, dq)
+        pin.updateFramePlacement(m, d, self._tcp_id)
+        J = pin.getFrameJacobian(m, d, self._tcp_id, self._lwa)
         M = d.M.copy()
-        Minv = pin.computeMinverse(m, d, q).copy()
         if self._symmetrize:
-            M, Minv = self._sym(M), self._sym(Minv)
-        bias = d.nle.copy()
-        gravity = d.g.copy()
+            M = self._sym(M)
+        Minv, info = self._minv(M)
+        if info != 0:  # not positive definite (never for a valid model): the general inverse
+            Minv = np.linalg.inv(M)
         T = d.oMf[self._tcp_id].homogeneous
-        return ModelTerms(q=q.copy(), dq=dq.copy(), T_base_tcp=T, J=J, M=M, Minv=Minv, bias=bias, gravity=gravity)
+        return ModelTerms(q=q.copy(), dq=dq.copy(), T_base_tcp=T, J=J, M=M, Minv=Minv, bias=d.nle.copy(),
+                          gravity=d.g.copy())
+
+    def _minv(self, M: Array) -> tuple[Array, int]:
+        _, X, info = self._dposv(M, self._eye)
+        return X, info
 
     def _sym(self, A: Array) -> Array:
         A[self._lower] = A.T[self._lower]

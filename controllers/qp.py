@@ -77,6 +77,8 @@ class TorqueQP:
                            time_limit=config.time_limit, max_iter=config.max_iter,
                            eps_abs=config.eps, eps_rel=config.eps)
         self._solved_codes = {"solved", "solved inaccurate"}
+        self._neg_dq_max = -self.dq_max
+        self._inv_h = 1.0 / self.horizon
         self.stats = QPStats()
 
     def solve(self, tau_d: Array, lo: Array, hi: Array, q: Array, dq: Array, Minv: Array, b: Array) -> tuple[Array, bool]:
@@ -87,13 +89,13 @@ class TorqueQP:
         """
         n, dt = self.n, self.dt
         fallback = np.minimum(np.maximum(tau_d, lo), hi)
-        v_hi = np.minimum(self.dq_max, (self.q_max - q) / self.horizon)
-        v_lo = np.minimum(np.maximum(-self.dq_max, (self.q_min - q) / self.horizon), v_hi)
-        Bdt = Minv * dt
-        dq_next = dq + Bdt @ (fallback - b)
-        if (dq_next <= v_hi).all() and (dq_next >= v_lo).all():
+        v_hi = np.minimum(self.dq_max, (self.q_max - q) * self._inv_h)
+        v_lo = np.minimum(np.maximum(self._neg_dq_max, (self.q_min - q) * self._inv_h), v_hi)
+        dq_next = dq + (Minv @ (fallback - b)) * dt
+        if ((dq_next <= v_hi) & (dq_next >= v_lo)).all():
             self.stats.fast_path += 1
             return fallback, True
+        Bdt = Minv * dt
         self.stats.solves += 1
         try:
             # Rows scaled by c_i = 1 / (M^-1_ii dt): slack in N m, comparable with the torque cost.

@@ -41,31 +41,38 @@ class TargetShaper:
         self.config = config
         self.lo = np.array(config.workspace_min)
         self.hi = np.array(config.workspace_max)
+        self._lo_tol = self.lo - config.workspace_tolerance
+        self._hi_tol = self.hi + config.workspace_tolerance
+        self._v, self._w = config.max_tcp_speed, config.max_tcp_angular_speed
         self.T = np.array(T_start, dtype=np.float64)
 
     def reset(self, T: Array) -> None:
         self.T = np.array(T, dtype=np.float64)
 
     def step(self, T_raw: Array, dt: float) -> Array:
+        T = self.T
         p_goal = np.minimum(np.maximum(T_raw[:3, 3], self.lo), self.hi)
-        dp = p_goal - self.T[:3, 3]
+        dp = p_goal - T[:3, 3]
         n = math.sqrt(float(dp @ dp))
-        max_step = self.config.max_tcp_speed * dt
-        p = p_goal if n <= max_step else self.T[:3, 3] + dp * (max_step / n)
+        max_step = self._v * dt
+        if n <= max_step:
+            T[:3, 3] = p_goal  # in place: no allocation per tick (reset() copies its input)
+        else:
+            T[:3, 3] += dp * (max_step / n)
         R = T_raw[:3, :3]
-        if not (R == self.T[:3, :3]).all():
-            w = so3_log(R @ self.T[:3, :3].T)
+        if R.tolist() != T[:3, :3].tolist():  # plain lists: cheaper than numpy on 3x3
+            w = so3_log(R @ T[:3, :3].T)
             th = math.sqrt(float(w @ w))
-            max_rot = self.config.max_tcp_angular_speed * dt
+            max_rot = self._w * dt
             if th > max_rot:
-                R = so3_exp(w * (max_rot / th)) @ self.T[:3, :3]
-        self.T[:3, :3] = R  # in place: no allocation per tick (reset() copies its input)
-        self.T[:3, 3] = p
-        return self.T
+                R = so3_exp(w * (max_rot / th)) @ T[:3, :3]
+            T[:3, :3] = R
+        return T
 
     def inside_workspace(self, p: Array) -> bool:
-        tol = self.config.workspace_tolerance
-        return bool((p >= self.lo - tol).all() and (p <= self.hi + tol).all())
+        x, y, z = p.tolist()  # plain floats: cheaper than numpy for 3 values
+        (x0, y0, z0), (x1, y1, z1) = self._lo_tol.tolist(), self._hi_tol.tolist()
+        return x0 <= x <= x1 and y0 <= y <= y1 and z0 <= z <= z1
 
 
 def joint_limit_repulsion(q: Array, dq: Array, q_min: Array, q_max: Array, config: SafetyConfig) -> Array:
@@ -85,18 +92,20 @@ class TorqueLimiter:
 
     def __init__(self, tau_max: Array, max_rate: float, dt: float) -> None:
         self.tau_max = np.asarray(tau_max, dtype=np.float64)
+        self._neg_tau_max = -self.tau_max
         self.max_step = float(max_rate) * float(dt)
 
     def bounds(self, tau_prev: Array) -> tuple[Array, Array]:
-        lo = np.maximum(-self.tau_max, tau_prev - self.max_step)
+        lo = np.maximum(self._neg_tau_max, tau_prev - self.max_step)
         hi = np.minimum(self.tau_max, tau_prev + self.max_step)
         return lo, np.maximum(lo, hi)
 
     def apply(self, tau: Array, tau_prev: Array, box: tuple[Array, Array] | None = None) -> Array:
         """Clip tau into the box (default: ``bounds(tau_prev)``); non-finite entries keep tau_prev."""
         lo, hi = self.bounds(tau_prev) if box is None else box
-        safe = np.where(np.isfinite(tau), tau, tau_prev)
-        return np.minimum(np.maximum(safe, lo), hi)
+        if not np.isfinite(tau).all():
+            tau = np.where(np.isfinite(tau), tau, tau_prev)
+        return np.minimum(np.maximum(tau, lo), hi)
 
 
 @dataclass

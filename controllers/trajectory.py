@@ -225,11 +225,12 @@ class TrajectoryBuffer:
         t1, T1 = self._queue[0]
         span = t1 - self._anchor_t
         s = 1.0 if span <= 0 else min(max((now - self._anchor_t) / span, 0.0), 1.0)
-        if (T1[:3, :3] == self._anchor[:3, :3]).all():  # pure translation: skip the slerp
+        A = self._anchor
+        if T1[:3, :3].tolist() == A[:3, :3].tolist():  # pure translation: skip the slerp
             out = T1.copy()
-            out[:3, 3] = (1.0 - s) * self._anchor[:3, 3] + s * T1[:3, 3]
+            out[:3, 3] += (1.0 - s) * (A[:3, 3] - T1[:3, 3])
             return out
-        return interpolate_transform(self._anchor, T1, s)
+        return interpolate_transform(A, T1, s)
 
     def reset(self, T: ArrayLike | Pose, now: float) -> None:
         """Drop every pending waypoint and hold ``T`` from ``now`` (used by recovery and stops)."""

@@ -12,6 +12,8 @@ float64 numpy arrays.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -149,14 +151,18 @@ def so3_exp(w: ArrayLike) -> Array:
 def so3_log(R: ArrayLike) -> Array:
     """Rotation matrix (3, 3) -> rotation vector (3,) in rad, angle in [0, pi]."""
     R = np.asarray(R, dtype=np.float64)
-    cos = np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)
-    th = float(np.arccos(cos))
-    v = np.array([R[2, 1] - R[1, 2], R[0, 2] - R[2, 0], R[1, 0] - R[0, 1]])
+    # Plain floats for the common case: called every control tick, where numpy's per-call
+    # overhead on 3x3 data dominated (25 us -> about 3 us).
+    (r00, r01, r02), (r10, r11, r12), (r20, r21, r22) = R.tolist()
+    cos = min(1.0, max(-1.0, (r00 + r11 + r22 - 1.0) / 2.0))
+    th = math.acos(cos)
+    vx, vy, vz = r21 - r12, r02 - r20, r10 - r01
     if th < 1e-6:
-        return 0.5 * v
+        return np.array([0.5 * vx, 0.5 * vy, 0.5 * vz])
     if np.pi - th < 1e-3:
         # Near pi the antisymmetric part vanishes; the symmetric part gives the axis exactly:
         # (R + R^T)/2 = cos(th) I + (1 - cos(th)) a a^T.
+        v = np.array([vx, vy, vz])
         aaT = ((R + R.T) / 2.0 - cos * np.eye(3)) / (1.0 - cos)
         i = int(np.argmax(np.diag(aaT)))
         axis = aaT[:, i] / np.sqrt(max(aaT[i, i], _EPS))
@@ -164,7 +170,8 @@ def so3_log(R: ArrayLike) -> Array:
         if np.dot(axis, v) < 0:
             axis = -axis
         return th * axis
-    return th / (2.0 * np.sin(th)) * v
+    k = th / (2.0 * math.sin(th))
+    return np.array([k * vx, k * vy, k * vz])
 
 
 def rotation_angle(R: ArrayLike) -> float:
