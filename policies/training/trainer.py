@@ -37,7 +37,8 @@ from policies.training.distributed import DistContext
 from policies.training.ema import EMA
 from policies.training.joint import save_joint
 from policies.training.objective import STREAM_NOISE, STREAM_ORDER, DiffusionObjective, build_network, derived_seed, draw_noise
-from policies.training.samples import PolicySamples, build_samples, fit_action_normalization, open_dataset
+from policies.training.cache import load_or_build
+from policies.training.samples import PolicySamples, fit_action_normalization, open_dataset
 from policies.training.state import TrainState, load_state, replace_dir, save_state
 
 
@@ -86,7 +87,7 @@ class Trainer:
                                      "or choose another --out")
         ds = open_dataset(c)
         self.action_norm = fit_action_normalization(ds, c)
-        self.samples = PolicySamples(build_samples(ds, c, self.action_norm))
+        self.samples = PolicySamples(load_or_build(ds, c, self.action_norm, write=self.ctx.is_main))
         self.horizon = int(self.samples.arrays.actions.shape[1])
         n = len(self.samples)
         full, rest = divmod(n, c.batch_size)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import json
 import os
+import signal
+import time
 import socket
 import subprocess
 import sys
@@ -72,3 +75,34 @@ def test_two_gloo_processes_match_one_process_on_the_same_global_batch(demos, tm
         torch.testing.assert_close(v, one[k], rtol=1e-4, atol=2e-6)
     init = build_network("force", ref.config, ref.config.seed).state_dict()
     assert max(float((one[k] - init[k]).abs().max()) for k in one) > 1e-3  # the runs did move the weights
+
+
+def test_sigkilled_run_resumes_to_the_uninterrupted_result(demos, tmp_path):
+    over = dict(max_steps=200, epochs=20, batch_size=16, checkpoint_every=3)
+    ref = Trainer(tiny_config("force", demos, tmp_path / "ref", **over))
+    ref.fit()
+
+    config = _tiny_yaml(tmp_path / "tiny.yaml", **over)
+    env = dict(os.environ, PYTHONPATH=str(ROOT))
+    args = [sys.executable, "-m", "lag_hw.cli.main", "train", "force", "--data", str(demos), "--out",
+            str(tmp_path / "run"), "--config", str(config)]
+    state = tmp_path / "run" / "state" / "state.json"
+    proc = subprocess.Popen(args, env=env, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 60
+        while not state.is_file() and proc.poll() is None and time.monotonic() < deadline:
+            time.sleep(0.01)
+        os.kill(proc.pid, signal.SIGKILL)  # a real crash: no handler runs
+    finally:
+        proc.wait(timeout=30)
+    assert proc.returncode == -signal.SIGKILL, proc.stderr.read().decode()[-2000:]
+    killed_at = json.loads(state.read_text())["step"]
+    assert 3 <= killed_at < 200
+
+    done = subprocess.run(args + ["--resume"], env=env, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0, done.stderr[-2000:]
+    summary = json.loads(done.stdout.strip().splitlines()[-1])
+    assert summary["resumed_from"] >= killed_at and summary["steps"] == 200
+    final = load_file(str(tmp_path / "run" / "state" / "model.safetensors"))
+    for k, v in ref.net.state_dict().items():
+        torch.testing.assert_close(final[k], v, rtol=1e-6, atol=1e-7)

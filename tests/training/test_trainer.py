@@ -91,6 +91,9 @@ def test_resume_after_interruption_equals_an_uninterrupted_run(demos, tmp_path):
     assert first.step == 5
     resumed = Trainer(tiny_config("force", demos, tmp_path / "b", **over), resume=True)
     assert resumed.step == 5
+    assert len(list((tmp_path / "b" / "cache").glob("samples-*.safetensors"))) == 1  # the samples came from the cache
+    assert torch.equal(resumed.samples.arrays.actions, first.samples.arrays.actions)
+    assert torch.equal(resumed.samples.arrays.ft, first.samples.arrays.ft)
     result = resumed.fit()
     assert result.resumed_from == 5 and result.steps == 12
     for mine, ref in ((resumed.net, straight.net), (resumed.ema.model, straight.ema.model)):
