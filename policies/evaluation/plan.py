@@ -4,7 +4,9 @@
 (random weights where there are none; tiny networks in ``--quick``), the planner's rates,
 the time limit. :func:`estimate_seconds` predicts the wall time of a list of specs from
 costs measured on the 2-core development machine (seconds of wall time per second of
-simulated time, one torch thread per episode process, default network sizes).
+simulated time, one torch thread per episode process, default network sizes). Other load on
+the machine slows it down in proportion: a 19-episode run estimated at 61 s took 185 s while
+the machine's load average was 4-5 on its 2 cores.
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ COST_PER_SIM_S: dict[str, float] = {"lag": 1.81, "lag_no_rebase": 1.81, "lag_con
 BASE_COST_PER_SIM_S = 0.5
 #: wall s per episode outside the loop (scene, model, planner set-up)
 SETUP_S = 1.0
+#: wall s a fresh worker process spends before its first episode (imports, loading and freezing the networks)
+PROCESS_START_S = 8.0
 #: the paper's rate (Hz) of the component that the cost above was measured at
 PAPER_RATE = {"lag": 25.0, "lag_no_rebase": 25.0, "lag_const_weights": 25.0, "sync": 5.0, "joint": 5.0,
               "vision_only": 2.0, "force_only": 25.0}
@@ -87,11 +91,12 @@ def vision_points(vision_checkpoint: Path | None) -> int | None:
 
 
 def estimate_seconds(specs: Sequence[EpisodeSpec], workers: int, default_limits: dict[str, float]) -> float:
-    """Predicted wall time (s) of running ``specs`` on ``workers`` processes, every episode to its time limit."""
+    """Predicted wall time (s) of running ``specs`` on ``workers`` processes, every episode to its time limit,
+    on an otherwise idle machine (each process has a core to itself)."""
     total = 0.0
     for s in specs:
         limit = s.time_limit_s if s.time_limit_s is not None else default_limits[s.task]
         rate = METHODS[s.method].inference_hz(s.planner)
         scaled = BASE_COST_PER_SIM_S + (COST_PER_SIM_S[s.method] - BASE_COST_PER_SIM_S) * rate / PAPER_RATE[s.method]
         total += SETUP_S + limit * scaled
-    return total / max(1, workers)
+    return PROCESS_START_S + total / max(1, workers)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import pytest
 
 from lag_hw.cli.main import main
-from policies.evaluation.plan import estimate_seconds
+from policies.evaluation.plan import PROCESS_START_S, estimate_seconds
 from policies.evaluation.suite import TABLE_TIME_LIMITS, plan_table
 
 
@@ -55,8 +55,11 @@ def test_table_plan_without_checkpoints(tmp_path):
     videos = [v.name for _, v in plan.jobs if v is not None]
     assert sorted(videos) == ["flip_lag_p00.mp4", "flip_vision_only_p00.mp4", "polish_curve_lag_p00.mp4"]
     # more workers, less time; longer limits, more time
-    one = estimate_seconds([s for s, _ in plan.jobs], 1, TABLE_TIME_LIMITS)
-    assert estimate_seconds([s for s, _ in plan.jobs], 2, TABLE_TIME_LIMITS) == pytest.approx(one / 2)
+    one = estimate_seconds([s for s, _ in plan.jobs], 1, TABLE_TIME_LIMITS) - PROCESS_START_S
+    assert estimate_seconds([s for s, _ in plan.jobs], 2, TABLE_TIME_LIMITS) - PROCESS_START_S == pytest.approx(one / 2)
+    longer = {t: 2 * v for t, v in TABLE_TIME_LIMITS.items()}
+    assert estimate_seconds([s.model_copy(update={"time_limit_s": None}) for s, _ in plan.jobs], 1, longer) \
+        > one + PROCESS_START_S
 
 
 def test_table_plan_uses_a_joint_model_when_there_is_one(tmp_path):
