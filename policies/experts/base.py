@@ -5,11 +5,11 @@ look at the scene once before it starts (a privileged, typed ``scene`` descripti
 to its constructor), and from then on it only sees what the robot's sensors report:
 
 - ``Arm.read_state()``: the measured TCP pose (for the reference of force directions);
-- ``ForceTorqueSensor.read_latest(max_age)``: the wrench at the flange. The expert tares it
-  while the arm holds still at the start (the tool keeps its orientation, so the tool's own
-  weight stays a constant offset in the sensor frame) and rotates the tared force into the
-  base frame: :attr:`Expert.force` is then the contact force the environment applies to the
-  tool, in N, base axes.
+- ``ForceTorqueSensor.read_latest(max_age)``: the wrench at the flange (the episode runner
+  hands it the calibrated, gravity-compensated view). The expert rotates the force into the
+  base frame and zeroes it (:meth:`Expert.tare`) while holding still in free space, at the
+  start and again before each contact: :attr:`Expert.force` is then the contact force the
+  environment applies to the tool, in N, base axes.
 
 Every tick it computes the next TCP target (the orientation is held at the start pose, the
 tool pointing down) and pushes it, stamped one period ahead, through ``push(t, T, now)``,
@@ -92,8 +92,8 @@ class Expert(Component[None]):
         push: where targets go (``controller.push_target``).
         config: the expert's options (a subclass of :class:`ExpertConfig`).
         rng: the episode's expert randomness (speeds, heights, forces), drawn in ``__init__``.
-        R_base_sensor_in_tcp: rotation (3, 3) of the F/T sensor frame in the TCP frame
-            (identity on the shipped arm).
+        R_tcp_sensor: rotation (3, 3) of the F/T sensor frame in the TCP frame (default identity,
+            as on the shipped arm).
     """
 
     name = "expert"

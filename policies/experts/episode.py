@@ -137,6 +137,8 @@ class CameraRecorder(Component[None]):
 def _metric_floats(metrics: object) -> dict[str, float]:
     out = {}
     for k, v in metrics.as_dict().items():
+        if k == "success":
+            continue  # stored as the episode's success flag
         if isinstance(v, (bool, int, float, np.floating)) and math.isfinite(float(v)):
             out[k] = float(v)
     return out
