@@ -52,7 +52,11 @@ def voxel_downsample(points: NDArray, colors: NDArray, voxel_size: float) -> tup
     if voxel_size <= 0 or len(points) == 0:
         return points, colors
     keys = np.floor(points / voxel_size).astype(np.int64)
-    _, first = np.unique(keys, axis=0, return_index=True)
+    keys -= keys.min(axis=0)
+    span = keys.max(axis=0) + 1
+    # One integer per voxel: np.unique on a flat key is several times faster than with axis=0.
+    flat = (keys[:, 0] * span[1] + keys[:, 1]) * span[2] + keys[:, 2]
+    _, first = np.unique(flat, return_index=True)
     first.sort()
     return points[first], colors[first]
 
