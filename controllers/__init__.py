@@ -16,7 +16,8 @@ controller on ``drivers.mujoco``'s lockstep arm and F/T):
     loop        ControlLoop: the 1 kHz thread (absolute deadlines, SCHED_FIFO when allowed,
                 no catch-up) or a Component for the virtual-time executor
     ipc         shared memory between the loop's process and planner/recorder/renderer
-                processes (seqlock state block, SPSC waypoint ring, LoopBridge)
+                processes (seqlock state block, SPSC waypoint ring with chunks, command
+                channel for recover / set_gains / hold, LoopBridge)
     runner      run_scripted_motion: a scripted motion under the controller (for ``lag-hw run``)
     bench       ``lag-hw bench control``
 
@@ -32,4 +33,7 @@ A planner in another process::
     ch = ControlChannels.attach("lag")            # the loop's process created it
     s = ch.read_state()                            # q, dq, tau, T_base_tcp, mode, fault flag
     ch.waypoints.push(time.monotonic() + 0.02, T)  # absolute TCP target, loop clock
+    ch.push_chunk(times, poses)                    # (H,), (H, 4, 4): replaces the queued future
+    seq = ch.commands.recover()                    # or set_gains({...}) / hold()
+    ack = ch.commands.wait(seq)                    # CommandAck: DONE / REFUSED / INVALID
 """

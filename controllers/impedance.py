@@ -136,10 +136,18 @@ class CartesianImpedance:
 
     def task_error(self, T_base_tcp: Array, T_target: Array) -> Array:
         """e (6,) = [position error m; rotation vector rad], each clipped to its limit."""
-        e = np.empty(6)
-        e[:3] = clip_norm(T_target[:3, 3] - T_base_tcp[:3, 3], self.limits.max_position_error)
-        e[3:] = clip_norm(so3_log(T_target[:3, :3] @ T_base_tcp[:3, :3].T), self.limits.max_orientation_error)
-        return e
+        # plain floats for the 3-vectors: numpy call overhead dominates at this size
+        x, y, z = (T_target[:3, 3] - T_base_tcp[:3, 3]).tolist()
+        n = math.sqrt(x * x + y * y + z * z)
+        lim = self.limits.max_position_error
+        if n > lim:
+            x, y, z = x * (lim / n), y * (lim / n), z * (lim / n)
+        a, b, c = so3_log(T_target[:3, :3] @ T_base_tcp[:3, :3].T).tolist()
+        n = math.sqrt(a * a + b * b + c * c)
+        lim = self.limits.max_orientation_error
+        if n > lim:
+            a, b, c = a * (lim / n), b * (lim / n), c * (lim / n)
+        return np.array([x, y, z, a, b, c])
 
     def compensation_torque(self, terms: ModelTerms) -> Array:
         g, c = self.compensation.gravity, self.compensation.coriolis
@@ -163,13 +171,16 @@ class CartesianImpedance:
             self._update_gain_terms(x)
         K, k_ns = self._K, self._k_ns
         J, Minv = terms.J, terms.Minv
+        JT = J.T
         JMinv = J @ Minv
-        Lambda_inv = JMinv @ J.T
+        Lambda_inv = JMinv @ JT
         _, Lambda, info = self._dposv(Lambda_inv + self._reg, self._eye6)
         if info != 0:  # not positive definite (non-finite input): the general inverse decides
             Lambda = np.linalg.inv(Lambda_inv + self._reg)
         if self.damping_model == "mass_aware":
-            D = self._2zeta_sqrtK * np.sqrt(np.maximum(Lambda.diagonal(), 0.0))
+            # diag(Lambda) > 0 when the Cholesky solve succeeded
+            Ld = Lambda.diagonal() if info == 0 else np.maximum(Lambda.diagonal(), 0.0)
+            D = self._2zeta_sqrtK * np.sqrt(Ld)
         else:
             D = self._2zeta_sqrtK
         # Discrete-time stability of the damping at period dt: keep lambda_max(D Lambda^-1) dt
@@ -186,10 +197,10 @@ class CartesianImpedance:
         # posture torque projected into the nullspace: N tau0 = tau0 - J^T Jbar^T tau0,
         # Jbar^T = Lambda J M^-1 (M^-1 symmetric)
         tau0 = k_ns * (self.posture - terms.q) - self._d_ns * terms.dq
-        tau_ns = tau0 - J.T @ (Lambda @ (JMinv @ tau0))
+        tau_ns = tau0 - JT @ (Lambda @ (JMinv @ tau0))
         lim = self.gains.requested.nullspace_torque_max
         tau_ns = np.minimum(np.maximum(tau_ns, -lim), lim)
-        tau_task = J.T @ F
+        tau_task = JT @ F
         self.last = ImpedanceTerms(error=e, force=F, nullspace=tau_ns)
         return tau_task + tau_ns + self.compensation_torque(terms)
 

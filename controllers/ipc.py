@@ -9,11 +9,16 @@ everything else talks to it through shared memory, with no pickling and no locks
   even when stable; a reader retries if it saw an odd value or the counter moved.
 - :class:`WaypointRing`: single-producer / single-consumer ring of timestamped poses
   (planner -> loop). Each slot carries its own sequence number, so a reader detects a slot
-  overwritten while it copied it (counted as lost, never returned torn).
-- :class:`ControlChannels`: the pair (state block + waypoint ring) under one name prefix;
-  the control process ``create``s it, other processes ``attach`` by name.
+  overwritten while it copied it (counted as lost, never returned torn), and a kind:
+  single waypoint, or first / following step of a receding-horizon chunk
+  (:meth:`WaypointRing.push_chunk` publishes a whole chunk at once).
+- :class:`CommandChannel`: a seqlock'd command record (recover, set_gains with the gain
+  values, hold) with a sequence number, and the loop's answer (:class:`CommandAck`).
+- :class:`ControlChannels`: state block + waypoint ring + command channel under one name
+  prefix; the control process ``create``s it, other processes ``attach`` by name.
 - :class:`LoopBridge`: plugs the channels into a :class:`~controllers.loop.ControlLoop`
-  (drains waypoints into the controller before each tick, publishes the state after it).
+  (before each tick: runs the newest command, drains waypoints into the controller -
+  chunks with replace, singles appended; after it: publishes the state).
 
 Memory ordering: a numpy store into shared memory is a plain store; x86-64 keeps stores in
 program order (TSO), which is what the seqlock relies on. On weakly ordered CPUs (ARM) this

@@ -79,6 +79,7 @@ class TorqueQP:
         self._solved_codes = {"solved", "solved inaccurate"}
         self._neg_dq_max = -self.dq_max
         self._inv_h = 1.0 / self.horizon
+        self._limits = list(zip(self.q_min.tolist(), self.q_max.tolist(), self.dq_max.tolist()))
         self.stats = QPStats()
 
     def solve(self, tau_d: Array, lo: Array, hi: Array, q: Array, dq: Array, Minv: Array, b: Array) -> tuple[Array, bool]:
@@ -89,12 +90,19 @@ class TorqueQP:
         """
         n, dt = self.n, self.dt
         fallback = np.minimum(np.maximum(tau_d, lo), hi)
-        v_hi = np.minimum(self.dq_max, (self.q_max - q) * self._inv_h)
-        v_lo = np.minimum(np.maximum(self._neg_dq_max, (self.q_min - q) * self._inv_h), v_hi)
         dq_next = dq + (Minv @ (fallback - b)) * dt
-        if ((dq_next <= v_hi) & (dq_next >= v_lo)).all():
+        # Fast-path test in plain floats (numpy call overhead dominates for 7 values):
+        # v_lo <= dq+ <= v_hi  <=>  |dq+| <= dq_max  and  q_min <= q + h dq+ <= q_max.
+        h = self.horizon
+        for dn, qi, (q_lo, q_hi, v_max) in zip(dq_next.tolist(), q.tolist(), self._limits):
+            x = qi + h * dn
+            if not (-v_max <= dn <= v_max and q_lo <= x <= q_hi):  # NaN fails too: to the QP
+                break
+        else:
             self.stats.fast_path += 1
             return fallback, True
+        v_hi = np.minimum(self.dq_max, (self.q_max - q) * self._inv_h)
+        v_lo = np.minimum(np.maximum(self._neg_dq_max, (self.q_min - q) * self._inv_h), v_hi)
         Bdt = Minv * dt
         self.stats.solves += 1
         try:
