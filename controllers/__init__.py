@@ -17,7 +17,8 @@ controller on ``drivers.mujoco``'s lockstep arm and F/T):
                 no catch-up) or a Component for the virtual-time executor
     ipc         shared memory between the loop's process and planner/recorder/renderer
                 processes (seqlock state block, SPSC waypoint ring with chunks, command
-                channel for recover / set_gains / hold, LoopBridge)
+                channel for recover / set_gains / hold, LoopBridge); shm: the seqlock
+                block; ipc_commands: the command channel
     runner      run_scripted_motion: a scripted motion under the controller (for ``lag-hw run``)
     bench       ``lag-hw bench control``
 

@@ -4,15 +4,16 @@ Why: GIL-heavy Python in another *thread* of the loop's process collapses a 1 kH
 (measured ~100 Hz). So the loop (and a lockstep simulation) run in their own process and
 everything else talks to it through shared memory, with no pickling and no locks per tick:
 
-- :class:`SeqlockBlock`: one writer publishes a fixed-size float64 record (the arm state);
-  any number of readers copy it out consistently. Sequence counter: odd while writing,
-  even when stable; a reader retries if it saw an odd value or the counter moved.
+- :class:`SeqlockBlock` (:mod:`controllers.shm`): one writer publishes a fixed-size float64
+  record (the arm state); any number of readers copy it out consistently. Sequence counter:
+  odd while writing, even when stable; a reader retries if it saw an odd value or the
+  counter moved.
 - :class:`WaypointRing`: single-producer / single-consumer ring of timestamped poses
   (planner -> loop). Each slot carries its own sequence number, so a reader detects a slot
   overwritten while it copied it (counted as lost, never returned torn), and a kind:
   single waypoint, or first / following step of a receding-horizon chunk
   (:meth:`WaypointRing.push_chunk` publishes a whole chunk at once).
-- :class:`CommandChannel`: a seqlock'd command record (recover, set_gains with the gain
+- :class:`CommandChannel` (:mod:`controllers.ipc_commands`): a seqlock'd command record (recover, set_gains with the gain
   values, hold) with a sequence number, and the loop's answer (:class:`CommandAck`).
 - :class:`ControlChannels`: state block + waypoint ring + command channel under one name
   prefix; the control process ``create``s it, other processes ``attach`` by name.
@@ -27,72 +28,20 @@ would need explicit fences (not provided by Python); lag-hw targets x86-64 contr
 
 from __future__ import annotations
 
-import enum
-import time
 from dataclasses import dataclass
-from multiprocessing import shared_memory
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from controllers.config import ImpedanceGains, validate_gains
+from controllers.ipc_commands import CommandAck, CommandChannel, CommandKind, CommandStatus
+from controllers.shm import HEADER, SeqlockBlock, open_shm
 from controllers.trajectory import validate_targets
-from lag_hw.errors import ConfigurationError, DeviceTimeoutError, InvalidCommandError, SafetyViolationError
+from lag_hw.errors import ConfigurationError, InvalidCommandError, SafetyViolationError
+
+__all__ = ["CommandAck", "CommandChannel", "CommandKind", "CommandStatus", "ControlChannels", "LoopBridge",
+           "MODE_CODES", "SeqlockBlock", "SharedArmState", "WaypointBatch", "WaypointRing"]
 
 Array = NDArray[np.float64]
-
-_HEADER = 64  # bytes reserved before the payload (keeps the counter on its own cache line)
-
-
-def _open(name: str, size: int, create: bool) -> shared_memory.SharedMemory:
-    try:
-        return shared_memory.SharedMemory(name=name, create=create, size=size if create else 0)
-    except FileExistsError:
-        raise ConfigurationError(f"shared memory {name!r} already exists (another control process?)") from None
-    except FileNotFoundError:
-        raise ConfigurationError(f"shared memory {name!r} does not exist; start the control process first") from None
-
-
-class SeqlockBlock:
-    """A float64 record of ``size`` values, one writer, many readers."""
-
-    def __init__(self, name: str, size: int, create: bool) -> None:
-        self.name, self.size, self._owner = name, size, create
-        self.shm = _open(name, _HEADER + 8 * size, create)
-        self._seq = np.ndarray((1,), dtype=np.uint64, buffer=self.shm.buf, offset=0)
-        self._data = np.ndarray((size,), dtype=np.float64, buffer=self.shm.buf, offset=_HEADER)
-        if create:
-            self._seq[0] = 0
-            self._data[:] = np.nan
-
-    def write(self, values: ArrayLike) -> None:
-        s = int(self._seq[0])
-        self._seq[0] = s + 1  # odd: writing
-        self._data[:] = values
-        self._seq[0] = s + 2
-
-    @property
-    def version(self) -> int:
-        """Number of completed writes so far (a cheap peek: no copy)."""
-        return int(self._seq[0]) // 2
-
-    def read(self, retries: int = 1000) -> tuple[int, Array] | None:
-        """(version, copy of the record), version 0 = never written; None if no stable copy was seen."""
-        for _ in range(retries):
-            s1 = int(self._seq[0])
-            if s1 & 1:
-                continue
-            out = self._data.copy()
-            if int(self._seq[0]) == s1:
-                return s1 // 2, out
-        return None
-
-    def close(self) -> None:
-        self._seq = self._data = None  # release the buffer views before closing
-        self.shm.close()
-        if self._owner:
-            self.shm.unlink()
-
 
 @dataclass(frozen=True)
 class WaypointBatch:
@@ -119,12 +68,12 @@ class WaypointRing:
 
     def __init__(self, name: str, capacity: int, create: bool) -> None:
         self.name, self.capacity, self._owner = name, capacity, create
-        size = _HEADER + 8 * capacity + 8 * capacity * self.SLOT
-        self.shm = _open(name, size, create)
+        size = HEADER + 8 * capacity + 8 * capacity * self.SLOT
+        self.shm = open_shm(name, size, create)
         self._write = np.ndarray((1,), dtype=np.uint64, buffer=self.shm.buf, offset=0)
-        self._slot_seq = np.ndarray((capacity,), dtype=np.uint64, buffer=self.shm.buf, offset=_HEADER)
+        self._slot_seq = np.ndarray((capacity,), dtype=np.uint64, buffer=self.shm.buf, offset=HEADER)
         self._slots = np.ndarray((capacity, self.SLOT), dtype=np.float64, buffer=self.shm.buf,
-                                 offset=_HEADER + 8 * capacity)
+                                 offset=HEADER + 8 * capacity)
         if create:
             self._write[0] = 0
             self._slot_seq[:] = 0
@@ -198,141 +147,6 @@ class WaypointRing:
         self.shm.close()
         if self._owner:
             self.shm.unlink()
-
-
-class CommandKind(enum.IntEnum):
-    """What another process may ask of the control loop."""
-
-    RECOVER = 1  # ImpedanceController.recover(now)
-    SET_GAINS = 2  # ImpedanceController.set_gains(gains) (ramped)
-    HOLD = 3  # ImpedanceController.hold(now): drop the queued waypoints, keep the target
-
-
-class CommandStatus(enum.IntEnum):
-    """How the loop answered a command."""
-
-    DONE = 0
-    REFUSED = 1  # a safety rule refused it (e.g. recover() while still violated)
-    INVALID = 2  # malformed (e.g. gains out of range)
-
-
-@dataclass(frozen=True)
-class CommandAck:
-    """The loop's answer to command ``seq``, at loop time ``t`` (s)."""
-
-    seq: int
-    kind: CommandKind
-    status: CommandStatus
-    t: float
-
-
-_DAMPING_MODELS = ("unit_mass", "mass_aware")
-
-
-class CommandChannel:
-    """Commands from one other process to the loop: a seqlock'd record ``<name>`` (sequence
-    number, kind, gain values) and the loop's answer in ``<name>_ack``.
-
-    The loop looks at the record before every tick (a counter compare when nothing is new)
-    and runs the newest command once; a command overwritten by the next one before the loop
-    saw it is skipped (``lost`` on the loop side; its sender sees a newer ``ack().seq``).
-    One commanding process at a time: the record has a single writer.
-    """
-
-    SIZE = 12  # seq, kind, k_t (3), k_r (3), zeta, k_ns, nullspace_torque_max, damping model
-
-    def __init__(self, name: str, create: bool) -> None:
-        self.record = SeqlockBlock(name, self.SIZE, create)
-        try:
-            self.acks = SeqlockBlock(f"{name}_ack", 4, create)
-        except BaseException:
-            self.record.close()
-            raise
-        got = self.record.read()
-        self._seq = int(got[1][0]) if got is not None and got[0] > 0 else 0
-        self._seen_version = 0 if create else self.record.version
-        self._done_seq = self._seq
-        self.lost = 0
-
-    # ---------------------------------------------------------------- sender side
-    def _send(self, kind: CommandKind, payload: ArrayLike = ()) -> int:
-        rec = np.zeros(self.SIZE)
-        self._seq += 1
-        rec[0], rec[1] = self._seq, int(kind)
-        p = np.asarray(payload, dtype=np.float64)
-        rec[2:2 + p.size] = p
-        self.record.write(rec)
-        return self._seq
-
-    def recover(self) -> int:
-        """Ask for an explicit recovery; returns the command's sequence number."""
-        return self._send(CommandKind.RECOVER)
-
-    def hold(self) -> int:
-        """Ask the loop to drop the queued waypoints and hold the target where it is."""
-        return self._send(CommandKind.HOLD)
-
-    def set_gains(self, gains: ImpedanceGains | dict) -> int:
-        """Ask for new gains (validated here first: ConfigurationError with field paths)."""
-        g = validate_gains(gains)
-        return self._send(CommandKind.SET_GAINS, [*g.translational_stiffness, *g.rotational_stiffness,
-                                                   g.damping_ratio, g.nullspace_stiffness,
-                                                   g.nullspace_torque_max, _DAMPING_MODELS.index(g.damping_model)])
-
-    def ack(self) -> CommandAck | None:
-        """The loop's newest answer, or None before the first one."""
-        got = self.acks.read()
-        if got is None or got[0] == 0:
-            return None
-        r = got[1]
-        return CommandAck(int(r[0]), CommandKind(int(r[1])), CommandStatus(int(r[2])), float(r[3]))
-
-    def wait(self, seq: int, timeout: float = 1.0) -> CommandAck:
-        """Block (polling every 0.5 ms) until the loop answered command ``seq`` or a later one."""
-        deadline = time.monotonic() + timeout
-        while True:
-            a = self.ack()
-            if a is not None and a.seq >= seq:
-                return a
-            if time.monotonic() > deadline:
-                raise DeviceTimeoutError(f"control loop did not answer command {seq} within {timeout:.3f} s")
-            time.sleep(0.0005)
-
-    # ---------------------------------------------------------------- loop side
-    def poll(self) -> tuple[int, CommandKind, Array] | None:
-        """The newest unseen command (seq, kind, payload (10,)), or None (cheap when nothing is new)."""
-        if self.record.version == self._seen_version:
-            return None
-        got = self.record.read()
-        if got is None:
-            return None  # being written: next tick
-        self._seen_version, r = got
-        seq = int(r[0])
-        if seq <= self._done_seq:
-            return None
-        self.lost += seq - self._done_seq - 1
-        self._done_seq = seq
-        try:
-            kind = CommandKind(int(r[1]))
-        except ValueError:
-            return seq, None, r[2:]  # type: ignore[return-value]
-        return seq, kind, r[2:]
-
-    def answer(self, seq: int, kind: CommandKind | None, status: CommandStatus, t: float) -> None:
-        self.acks.write([seq, 0 if kind is None else int(kind), int(status), t])
-
-    @staticmethod
-    def decode_gains(payload: Array) -> dict:
-        """The gain values of a SET_GAINS payload, as the mapping ImpedanceGains validates."""
-        p = payload.tolist()
-        model = int(p[9]) if p[9] in (0.0, 1.0) else -1
-        return {"translational_stiffness": tuple(p[0:3]), "rotational_stiffness": tuple(p[3:6]),
-                "damping_ratio": p[6], "nullspace_stiffness": p[7], "nullspace_torque_max": p[8],
-                "damping_model": _DAMPING_MODELS[model] if model >= 0 else f"code {p[9]}"}
-
-    def close(self) -> None:
-        self.acks.close()
-        self.record.close()
 
 
 @dataclass(frozen=True)
