@@ -129,6 +129,10 @@ class ImpedanceController:
         self._q_hi_hard = self.q_max + sc.joint_limit_tolerance
         self._q_lo_soft = self.q_min + sc.joint_soft_margin
         self._q_hi_soft = self.q_max - sc.joint_soft_margin
+        #: per joint (hard low, soft low, soft high, hard high) as floats for the per-tick scan
+        self._q_bounds = list(zip(self._q_lo_hard.tolist(), self._q_lo_soft.tolist(),
+                                  self._q_hi_soft.tolist(), self._q_hi_hard.tolist()))
+        self._in_soft_zone = False
         self._contact_sq = None if sc.contact_force_threshold is None else sc.contact_force_threshold ** 2
 
     # ---------------------------------------------------------------- setup and commands
@@ -228,7 +232,7 @@ class ImpedanceController:
             # The gain ramp runs on time, whatever the mode: requested gains arrive after ramp_time.
             self.impedance.gains.advance(self.dt)
             tau_d = self.impedance.hold_torque(terms, self._hold_q, cfg.hold_stiffness)
-        if not ((q > self._q_lo_soft) & (q < self._q_hi_soft)).all():  # a joint in its soft zone
+        if self._in_soft_zone:  # found by _limit_violations this tick
             tau_d = tau_d + joint_limit_repulsion(q, dq, self.q_min, self.q_max, cfg)
         lo, hi = self.limiter.bounds(self.tau_prev)
         used = False
@@ -294,12 +298,16 @@ class ImpedanceController:
     def _limit_violations(self, terms: ModelTerms) -> list[str]:
         cfg = self.config.safety
         out = []
-        q = terms.q
-        outside = (q < self._q_lo_hard) | (q > self._q_hi_hard)
-        if outside.any():
-            for i in np.flatnonzero(outside):
-                out.append(f"joint {self.description.joint_names[i]} at {q[i]:.4f} rad outside "
-                           f"[{self.q_min[i]:.4f}, {self.q_max[i]:.4f}]")
+        # One scan in plain floats (7 values: cheaper than numpy): hard limits and soft zones.
+        # NaN fails every comparison: it counts as outside (a fault), never as inside.
+        soft = False
+        for i, (qi, (h_lo, s_lo, s_hi, h_hi)) in enumerate(zip(terms.q.tolist(), self._q_bounds)):
+            if not s_lo < qi < s_hi:
+                soft = True
+                if not h_lo <= qi <= h_hi:
+                    out.append(f"joint {self.description.joint_names[i]} at {qi:.4f} rad outside "
+                               f"[{self.q_min[i]:.4f}, {self.q_max[i]:.4f}]")
+        self._in_soft_zone = soft
         vx, vy, vz = (terms.J[:3] @ terms.dq).tolist()
         v2 = vx * vx + vy * vy + vz * vz
         if v2 > self._v_fault * self._v_fault:
@@ -321,7 +329,7 @@ class ImpedanceController:
             mode = Mode.FAULT
         else:
             # Silent = no new waypoint arrived and the queued trajectory has run out.
-            silent = now - max(self.buffer.last_arrival, self.buffer.last_push_time)
+            silent = now - self.buffer.last_activity
             if silent > cfg.watchdog_stop_after:
                 if self._mode is not Mode.STOP:
                     self.stats.watchdog_stops += 1

@@ -105,6 +105,8 @@ class RobotModel:
         return int(self.model.getFrameId(name))
 
     def _check(self, q: ArrayLike, name: str = "q") -> Array:
+        if type(q) is np.ndarray and q.dtype == np.float64 and q.shape == (self.n,):
+            return q  # the per-tick case: nothing to convert
         a = np.asarray(q, dtype=np.float64)
         if a.shape != (self.n,):
             raise ValueError(f"{name} must have shape ({self.n},), got {a.shape}")

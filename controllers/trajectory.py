@@ -253,6 +253,13 @@ class TrajectoryBuffer:
             return self._last_arrival
 
     @property
+    def last_activity(self) -> float:
+        """max(last_arrival, last_push_time): when the planner was last heard of, or the queued
+        trajectory ends, whichever is later (s; the watchdog counts from there)."""
+        with self._lock:
+            return max(self._last_arrival, self._last_push_t)
+
+    @property
     def last_push_time(self) -> float:
         """Time stamp of the newest accepted waypoint (-inf if none)."""
         with self._lock:
