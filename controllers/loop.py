@@ -172,8 +172,13 @@ class ControlLoop:
         return out
 
     def component(self, name: str = "control_loop") -> Component:
-        """This loop as a periodic component for an executor (period = control period)."""
+        """This loop as a periodic component for an executor (period = control period).
+
+        The component is meant for the virtual-time executor, so the QP's wall-clock time
+        limit is dropped (its iteration limit stays): results do not depend on machine load.
+        """
         loop = self
+        loop.controller.qp.use_virtual_time()
 
         class _LoopComponent(Component):
             def __init__(self) -> None:

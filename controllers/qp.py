@@ -75,12 +75,22 @@ class TorqueQP:
         self._solver.setup(P, np.zeros(2 * n), A, -big * np.ones(2 * n), big * np.ones(2 * n),
                            verbose=False, warm_starting=True, polishing=False,
                            time_limit=config.time_limit, max_iter=config.max_iter,
-                           eps_abs=config.eps, eps_rel=config.eps)
+                           eps_abs=config.eps, eps_rel=config.eps,
+                           # A fixed interval: OSQP's automatic one is derived from measured setup
+                           # time, which would make solutions depend on the machine's load.
+                           adaptive_rho_interval=25)
         self._solved_codes = {"solved", "solved inaccurate"}
         self._neg_dq_max = -self.dq_max
         self._inv_h = 1.0 / self.horizon
         self._limits = list(zip(self.q_min.tolist(), self.q_max.tolist(), self.dq_max.tolist()))
         self.stats = QPStats()
+
+    def use_virtual_time(self) -> None:
+        """Drop the wall-clock time limit so a virtual-time run is reproducible under any load.
+
+        OSQP wants a positive limit; 1000 s never binds, ``max_iter`` still bounds every solve.
+        """
+        self._solver.update_settings(time_limit=1e3)
 
     def solve(self, tau_d: Array, lo: Array, hi: Array, q: Array, dq: Array, Minv: Array, b: Array) -> tuple[Array, bool]:
         """Torque (n,) and whether the QP solution was used (False = clipped fallback).
