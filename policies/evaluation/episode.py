@@ -107,7 +107,7 @@ def run_episode(spec: EpisodeSpec, video: Path | None = None) -> tuple[EpisodeRe
     from lag_hw.clock import VirtualClock
     from lag_hw.executors import VirtualTimeExecutor
     from policies.evaluation.methods import METHODS
-    from policies.planners import Observations, TrajectorySink, build_planner, execution_horizon
+    from policies.planners import Observations, TrajectorySink, build_planner
 
     wall0 = time.perf_counter()
     torch.set_num_threads(spec.torch_threads)
@@ -142,7 +142,7 @@ def run_episode(spec: EpisodeSpec, video: Path | None = None) -> tuple[EpisodeRe
         controller = ImpedanceController(model, d, spec.controller, expects_ft=True)
         loop = ControlLoop(arm, controller, ft=ft, clock=clock)
         loop.start_controller()
-        sink = TrajectorySink(controller.push_target, clock, execution_horizon(planner_cfg))
+        sink = TrajectorySink(None, clock, push_chunk=controller.push_chunk)
         delivered = [0]
 
         def counting_sink(waypoints) -> None:

@@ -15,7 +15,7 @@ Use::
 
     bundle = load_bundle(PolicyBundleConfig(vision_checkpoint=..., force_checkpoint=...))
     cfg = PlannerConfig(name="lag", seed=0)
-    sink = TrajectorySink(controller.push_target, clock, execution_horizon(cfg))
+    sink = TrajectorySink(None, clock, push_chunk=controller.push_chunk)  # receding-horizon chunks
     planner = build_planner(None, cfg, bundle, Observations(arm, ft, camera), sink)
     VirtualTimeExecutor([sim_and_control..., *planner.components], clock).run_until(10.0)
 """

@@ -114,7 +114,7 @@ def run_planner(spec: PlannerProcessSpec, conn: Connection) -> None:
 
     from policies.planners.bundle import load_bundle
     from policies.planners.recorder import Observations
-    from policies.planners.registry import build_planner, execution_horizon
+    from policies.planners.registry import build_planner
     from policies.planners.remote import MirrorCamera, RecorderFeed, RemoteArm, RemoteForceTorque, RingPush
     from policies.planners.sinks import TrajectorySink
 
@@ -135,7 +135,7 @@ def run_planner(spec: PlannerProcessSpec, conn: Connection) -> None:
                     devices.append(d)
             bundle = load_bundle(spec.bundle)
             push = RingPush(control)
-            sink = TrajectorySink(push, clock, execution_horizon(spec.planner))
+            sink = TrajectorySink(None, clock, push_chunk=push.chunk)
             planner = build_planner(None, spec.planner, bundle, Observations(arm, ft, camera), sink)
             if ft is not None:
                 ft.add_listener(RecorderFeed(planner.recorder))

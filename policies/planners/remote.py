@@ -275,3 +275,12 @@ class RingPush:
         self.channels.waypoints.push(t, T)
         self.pushed += 1
         return True
+
+    def chunk(self, times: Array, poses: Array, now: float) -> int:
+        """``push_chunk(times, poses, now)`` for a TrajectorySink: the whole chunk, replace semantics in the loop."""
+        s = self.channels.read_state()
+        if s is not None and s.faulted:
+            raise SafetyViolationError("the control loop has a latched fault; waypoints are refused until recovery")
+        self.channels.push_chunk(times, poses)
+        self.pushed += len(times)
+        return len(times)
