@@ -29,6 +29,7 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, Field, ValidationError, field_validator, model_validator
 
+from lag_hw.config import read_yaml
 from lag_hw.errors import ConfigurationError
 from lag_hw.geometry import is_rotation
 from lag_hw.registry import format_validation_error
@@ -120,14 +121,7 @@ def parse_camera_calibration(data: object, source: str = "camera calibration") -
 def load_camera_calibration(path: str | Path) -> dict[str, CameraCalibration]:
     """Read a camera calibration file -> {camera name: CameraCalibration}."""
     p = Path(path)
-    if not p.is_file():
-        raise ConfigurationError(f"camera calibration file {str(p)!r} does not exist")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise ConfigurationError(f"{p}: invalid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+    data = read_yaml(p, "camera calibration file")
     return parse_camera_calibration(data, source=str(p))
 
 

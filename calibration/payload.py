@@ -22,6 +22,7 @@ import yaml
 from numpy.typing import ArrayLike, NDArray
 from pydantic import BaseModel, Field, field_validator
 
+from lag_hw.config import read_yaml
 from lag_hw.errors import ConfigurationError
 from lag_hw.geometry import skew
 from lag_hw.types import WrenchSample
@@ -64,12 +65,10 @@ class PayloadCalibration(BaseModel):
     @classmethod
     def load(cls, path: str | Path) -> "PayloadCalibration":
         p = Path(path)
-        if not p.is_file():
-            raise ConfigurationError(f"calibration file {str(p)!r} does not exist")
+        data = read_yaml(p, "calibration file")
         try:
-            data = yaml.safe_load(p.read_text())
             return cls.model_validate(data)
-        except (yaml.YAMLError, ValueError) as exc:
+        except ValueError as exc:
             raise ConfigurationError(f"{p}: not a valid payload calibration: {exc}") from None
 
 

@@ -27,30 +27,26 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from multiprocessing import shared_memory
 from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
 
 from controllers.ipc import SeqlockBlock
+from controllers.shm import open_shm
 from lag_hw.clock import MonotonicClock
-from lag_hw.errors import ConfigurationError, DeviceError, SensorFaultError, StaleDataError
+from lag_hw.errors import (
+    ConfigurationError,
+    DeviceError,
+    SensorFaultError,
+    StaleDataError,
+)
 from lag_hw.interfaces import ForceTorqueSensor
 from lag_hw.types import ArmState, WrenchSample
 
 Array = NDArray[np.float64]
 
 _HEADER = 64  # bytes before the slot sequence numbers (the write counter on its own cache line)
-
-
-def _open_shm(name: str, size: int, create: bool) -> shared_memory.SharedMemory:
-    try:
-        return shared_memory.SharedMemory(name=name, create=create, size=size if create else 0)
-    except FileExistsError:
-        raise ConfigurationError(f"shared memory {name!r} already exists (another control process?)") from None
-    except FileNotFoundError:
-        raise ConfigurationError(f"shared memory {name!r} does not exist; start the control process first") from None
 
 
 @dataclass(frozen=True)
@@ -76,7 +72,7 @@ class WrenchRing:
         if capacity < 2:
             raise ConfigurationError(f"F/T ring capacity must be >= 2, got {capacity}")
         self.name, self.capacity, self._owner = name, capacity, create
-        self.shm = _open_shm(name, _HEADER + 8 * capacity * (1 + self.SLOT), create)
+        self.shm = open_shm(name, _HEADER + 8 * capacity * (1 + self.SLOT), create)
         buf = self.shm.buf
         self._write = np.ndarray((1,), dtype=np.uint64, buffer=buf, offset=0)
         self._slot_seq = np.ndarray((capacity,), dtype=np.uint64, buffer=buf, offset=_HEADER)

@@ -25,6 +25,19 @@ class SystemConfig(BaseModel):
     seed: int = 0
 
 
+def read_yaml(path: str | Path, what: str = "file") -> object:
+    """Parse a YAML file with ``yaml.safe_load`` (never executes tags); ConfigurationError saying where it is wrong."""
+    p = Path(path)
+    if not p.is_file():
+        raise ConfigurationError(f"{what} {str(p)!r} does not exist")
+    try:
+        return yaml.safe_load(p.read_text())
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
+        raise ConfigurationError(f"{p}: invalid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+
+
 def load_config(path: str | Path | None = None) -> SystemConfig:
     """Load and validate a YAML config file; ``None`` gives the defaults (simulated robot).
 
@@ -33,14 +46,7 @@ def load_config(path: str | Path | None = None) -> SystemConfig:
     if path is None:
         return SystemConfig()
     p = Path(path)
-    if not p.is_file():
-        raise ConfigurationError(f"config file {str(p)!r} does not exist")
-    try:
-        data = yaml.safe_load(p.read_text())
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        where = f" at line {mark.line + 1}, column {mark.column + 1}" if mark is not None else ""
-        raise ConfigurationError(f"{p}: invalid YAML{where}: {getattr(exc, 'problem', exc)}") from None
+    data = read_yaml(p, "config file")
     if data is None:
         data = {}
     if not isinstance(data, dict):
@@ -56,4 +62,4 @@ def parse_config(data: dict, source: str = "config") -> SystemConfig:
         raise ConfigurationError(f"{source}: " + format_validation_error("", exc)) from None
 
 
-__all__ = ["DeviceSpec", "RobotConfig", "SystemConfig", "load_config", "parse_config"]
+__all__ = ["DeviceSpec", "RobotConfig", "SystemConfig", "load_config", "parse_config", "read_yaml"]

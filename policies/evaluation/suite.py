@@ -24,7 +24,6 @@ from policies.evaluation.methods import METHODS, TABLE_METHODS, get_method
 from policies.evaluation.plan import estimate_seconds, make_spec
 from policies.evaluation.pool import Job, run_jobs
 from policies.evaluation.results import RunResults, aggregate, write_results
-from policies.evaluation.spec import EpisodeSpec
 
 TASK_NAMES = ("flip", "polish_curve")
 FORCE_ONLY_RATES = (2.0, 5.0, 25.0)

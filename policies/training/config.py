@@ -11,9 +11,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import BaseModel, Field, ValidationError, model_validator
 
+from lag_hw.config import read_yaml
 from lag_hw.errors import ConfigurationError
 from lag_hw.registry import format_validation_error
 from policies.composer import FusionConfig
@@ -132,12 +132,7 @@ def load_train_config(path: Path | None, overrides: dict[str, Any],
     ``overrides`` (None values skipped) on top."""
     data: dict[str, Any] = dict(defaults or {})
     if path is not None:
-        if not path.is_file():
-            raise ConfigurationError(f"training config {str(path)!r} does not exist")
-        try:
-            loaded = yaml.safe_load(path.read_text())
-        except yaml.YAMLError as exc:
-            raise ConfigurationError(f"{path}: invalid YAML: {' '.join(str(exc).split())}") from None
+        loaded = read_yaml(path, "training config")
         if loaded is not None and not isinstance(loaded, dict):
             raise ConfigurationError(f"{path}: expected a mapping of training options, got {type(loaded).__name__}")
         data.update(loaded or {})

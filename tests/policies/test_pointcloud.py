@@ -2,7 +2,7 @@ import numpy as np
 import pytest
 from pydantic import ValidationError
 
-from lag_hw.geometry import invert, make_transform, so3_exp, transform_points
+from lag_hw.geometry import make_transform, so3_exp
 from lag_hw.types import CameraIntrinsics, RGBDFrame
 from policies.vision.pointcloud import (
     EmptyPointCloudError,
