@@ -49,6 +49,8 @@ class SampleConfig(BaseModel):
     frame_stride: int = Field(1, ge=1, description="use every n-th camera frame (vision, joint)")
     camera: str | None = Field(None, description="camera name (None: the dataset's first camera)")
     action_source: Literal["target", "arm"] = Field("target", description="commanded targets or measured TCP")
+    successful_only: bool = Field(True, description="train on episodes recorded as successful only (episodes "
+                                  "without a recorded result are kept)")
     T_tcp_ft: FrameTransform = Field(DEFAULT_T_TCP_FT, description="F/T sensor frame in the TCP frame "
                                      "(ignored when the dataset records the wrench in frame 'tcp')")
     point_cloud: PointCloudConfig = PointCloudConfig()

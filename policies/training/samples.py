@@ -94,6 +94,11 @@ def _actions(episode: Episode, times: NDArray[np.float64], horizon: int, config:
     return a
 
 
+def _wanted(ep: Episode, config: TrainConfig) -> bool:
+    """False for an episode recorded as a failure when training on successful demonstrations only."""
+    return not (config.samples.successful_only and ep.meta.success is False)
+
+
 def fit_action_normalization(ds: Dataset, config: TrainConfig) -> ActionNormalization:
     """Block-isotropic action statistics from the dataset, independent of the policy kind.
 
@@ -107,7 +112,7 @@ def fit_action_normalization(ds: Dataset, config: TrainConfig) -> ActionNormaliz
 
         return read_config(config.normalization_from).action_normalization
     chunks = [_actions(ep, grid_times(ep, s.normalization_stride_s), s.normalization_horizon, config)
-              for ep in ds if len(ep.arm) > 0]
+              for ep in ds if len(ep.arm) > 0 and _wanted(ep, config)]
     if not chunks:
         raise DatasetError(f"dataset {str(config.data)!r} has no arm samples to fit the action normalization on")
     return ActionNormalization.fit(np.concatenate(chunks), margin=s.normalization_margin)
@@ -141,7 +146,7 @@ def build_samples(ds: Dataset, config: TrainConfig, action_norm: ActionNormaliza
     acts, fts, clouds, eps_idx, ts = [], [], [], [], []
     skipped = 0
     for ep in ds:
-        if len(ep.arm) == 0 or len(ep.ft) == 0:
+        if len(ep.arm) == 0 or len(ep.ft) == 0 or not _wanted(ep, config):
             continue
         if cam is None:
             times = grid_times(ep, config.samples.stride_s, config.samples.skip_start_s)

@@ -30,11 +30,13 @@ def tcp(e: int, t: float) -> Pose:
     return Pose(np.array([0.45 + speed(e) * t, 0.02 * e, 0.3]), so3_exp([0.0, 0.0, 0.1 * e + 0.05 * t]))
 
 
-def record(path: Path, episodes: int = 3, duration_s: float = 2.0) -> Path:
+def record(path: Path, episodes: int = 3, duration_s: float = 2.0, failed: tuple[int, ...] = ()) -> Path:
+    """Episodes ``failed`` are recorded with success False (the others leave success unset)."""
     ticks = int(duration_s * 1000)
     with DatasetWriter(path, SCHEMA, flush_every_s=0.5, durable=False) as w:
         for e in range(episodes):
-            with w.episode(EpisodeMeta(task="synthetic_slide", seed=e)) as ep:
+            meta = EpisodeMeta(task="synthetic_slide", seed=e, success=False if e in failed else None)
+            with w.episode(meta) as ep:
                 for k in range(ticks):
                     t = k * 1e-3
                     q = np.array([t, -t])

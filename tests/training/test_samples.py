@@ -73,3 +73,14 @@ def test_unknown_camera_and_missing_dataset_are_refused(demos, tmp_path):
         from policies.training.samples import open_dataset
 
         open_dataset(tiny_config("force", tmp_path / "nope", tmp_path))
+
+
+def test_failed_demonstrations_are_left_out_unless_asked_for(tmp_path):
+    data = synthetic.record(tmp_path / "mixed.zarr", episodes=3, duration_s=1.2, failed=(1,))
+    ds = Dataset(data)
+    kept = tiny_config("force", data, tmp_path / "a")
+    s = build_samples(ds, kept, fit_action_normalization(ds, kept))
+    assert sorted(set(s.episode.tolist())) == [0, 2]
+    every = tiny_config("force", data, tmp_path / "b", samples=kept.samples.model_copy(update={"successful_only": False}))
+    s_all = build_samples(ds, every, fit_action_normalization(ds, every))
+    assert sorted(set(s_all.episode.tolist())) == [0, 1, 2]
