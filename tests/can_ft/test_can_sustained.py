@@ -36,6 +36,11 @@ def test_ten_seconds_at_1khz_lose_no_reading(make_emulator, make_sensor):
     time.sleep(SECONDS)
     emu.go_silent()
     wait_until(lambda: s.stats.missed_polls >= 1, timeout=10.0, what="the driver to notice the silence")
+    # A reading the emulator sent just before the silence may still be on its way on a loaded machine
+    # (the emulator thread descheduled between counting it and sending its frames): let it arrive, so
+    # closing the sensor cannot masquerade as a lost sample. A really lost reading still fails here.
+    wait_until(lambda: len(samples) >= emu.stats.readings_sent, timeout=5.0,
+               what="every reading the emulator sent to reach the driver")
     s.close()
 
     st = s.stats
