@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import abc
 import threading
+import time
 from dataclasses import dataclass
 from pathlib import Path
 from typing import ClassVar, Generic, Literal, TypeVar
@@ -123,6 +124,14 @@ class _SampledDevice(Device, Generic[S]):
     def _before_read(self) -> None:
         """Hook: drivers that produce samples on demand (simulation) do it here."""
 
+    #: wait for a fresh sample in slices of this many seconds, running ``_before_read`` and
+    #: ``_early_timeout`` between slices (drivers that drain a queue or watch a link); None: one wait
+    read_slice: float | None = None
+
+    def _early_timeout(self) -> DeviceTimeoutError | None:
+        """Hook: an error to raise before the full timeout (e.g. the device stopped answering)."""
+        return None
+
     def read(self, timeout: float | None = None) -> S:
         """Block until a sample newer than the last one returned by ``read`` arrives.
 
@@ -131,13 +140,21 @@ class _SampledDevice(Device, Generic[S]):
         SensorFaultError when the fresh sample is flagged invalid.
         """
         self._require_connected()
-        self._before_read()
         timeout = self.default_timeout if timeout is None else timeout
-        got = self._samples.wait_newer(self._read_seq, timeout)
-        if got is None:
-            raise DeviceTimeoutError(f"{self.name}: no fresh sample within {timeout:.3f} s")
-        self._read_seq, sample = got
-        return self._check(sample)
+        deadline = time.monotonic() + timeout
+        while True:
+            self._before_read()
+            remaining = deadline - time.monotonic()
+            wait = remaining if self.read_slice is None else min(remaining, self.read_slice)
+            got = self._samples.wait_newer(self._read_seq, max(0.0, wait))
+            if got is not None:
+                self._read_seq, sample = got
+                return self._check(sample)
+            early = self._early_timeout()
+            if early is not None:
+                raise early
+            if self.read_slice is None or remaining <= self.read_slice:
+                raise DeviceTimeoutError(f"{self.name}: no fresh sample within {timeout:.3f} s")
 
     def read_latest(self, max_age: float) -> S:
         """Return the newest sample if it is at most ``max_age`` seconds old, else raise StaleDataError."""

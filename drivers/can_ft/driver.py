@@ -99,7 +99,7 @@ class AtiNetCanSensor(ForceTorqueSensor):
     config: AtiNetCanConfig
 
     #: longest single wait inside ``read`` so bus errors and silence surface promptly (s)
-    _READ_SLICE = 0.01
+    read_slice = 0.01
 
     def __init__(self, config: AtiNetCanConfig | None = None, clock=None) -> None:
         super().__init__(config, clock)
@@ -150,22 +150,14 @@ class AtiNetCanSensor(ForceTorqueSensor):
     def remove_listener(self, listener: SampleListener) -> None:
         self._listeners = [x for x in self._listeners if x is not listener]
 
-    def read(self, timeout: float | None = None) -> WrenchSample:
-        """Next fresh sample; DeviceTimeoutError as soon as the sensor stops answering polls."""
-        timeout = self.default_timeout if timeout is None else timeout
-        deadline = time.monotonic() + timeout
-        while True:
-            remaining = deadline - time.monotonic()
-            try:
-                return super().read(max(0.0, min(remaining, self._READ_SLICE)))
-            except DeviceTimeoutError:
-                if self._silent:
-                    raise DeviceTimeoutError(
-                        f"{self.name}: sensor at base id 0x{self.config.base_id:02x} on {self._where()} is not "
-                        f"answering strain-gauge polls ({self.config.retries} retries of "
-                        f"{self.config.poll_timeout * 1e3:.1f} ms each)") from None
-                if remaining <= self._READ_SLICE:
-                    raise DeviceTimeoutError(f"{self.name}: no fresh sample within {timeout:.3f} s") from None
+    def _early_timeout(self) -> DeviceTimeoutError | None:
+        """As soon as the sensor stops answering polls, say so (no need to wait out the read timeout)."""
+        if not self._silent:
+            return None
+        return DeviceTimeoutError(
+            f"{self.name}: sensor at base id 0x{self.config.base_id:02x} on {self._where()} is not "
+            f"answering strain-gauge polls ({self.config.retries} retries of "
+            f"{self.config.poll_timeout * 1e3:.1f} ms each)")
 
     def tare(self, n: int = 100, timeout: float | None = None) -> NDArray[np.float64]:
         """Average ``n`` fresh readings into the software bias; returns the wrench (6,) removed, N and N m.

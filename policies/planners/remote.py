@@ -23,7 +23,6 @@ All timestamps are ``time.monotonic`` seconds (CLOCK_MONOTONIC, shared by the pr
 from __future__ import annotations
 
 import math
-import time
 from collections.abc import Callable
 
 import numpy as np
@@ -103,7 +102,7 @@ class RemoteForceTorque(ForceTorqueSensor):
     """Every F/T sample the loop's process received, drained from the shared ring on each read."""
 
     #: longest single wait inside ``read`` before draining the ring again (s)
-    _READ_SLICE = 0.001
+    read_slice = 0.001
 
     def __init__(self, ring: WrenchRing, frame: str = "ft_sensor", clock: Clock | None = None) -> None:
         super().__init__(None, clock)
@@ -149,18 +148,6 @@ class RemoteForceTorque(ForceTorqueSensor):
             return WrenchSample(t=float(t), force=w[:3], torque=w[3:], frame=self._frame)
         return WrenchSample(t=float(t), force=np.zeros(3), torque=np.zeros(3), frame=self._frame, valid=False,
                             status=int(status), flags=("invalid_at_source",))
-
-    def read(self, timeout: float | None = None) -> WrenchSample:
-        """Next fresh sample (drains the ring every millisecond while waiting)."""
-        timeout = self.default_timeout if timeout is None else timeout
-        deadline = time.monotonic() + timeout
-        while True:
-            remaining = deadline - time.monotonic()
-            try:
-                return super().read(max(0.0, min(remaining, self._READ_SLICE)))
-            except DeviceTimeoutError:
-                if remaining <= self._READ_SLICE:
-                    raise DeviceTimeoutError(f"{self.name}: no fresh sample within {timeout:.3f} s") from None
 
 
 class RecorderFeed:
