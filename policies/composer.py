@@ -22,7 +22,7 @@ from pydantic import BaseModel, Field
 
 from lag_hw.errors import ConfigurationError
 from policies.actions import ACTION_DIM, Waypoints
-from policies.diffusion import EpsFn, NoiseSchedule, ddim_sample
+from policies.diffusion import EpsFn, NoiseSchedule, ddim_sample, epsilon_fn
 from policies.fusion import FusionPlan, constant_weights, latency_weights, lag_sample, segment_start
 from policies.nets.force import ForcePolicy
 from policies.nets.vision import VisionPolicy
@@ -97,10 +97,12 @@ class LagComposer:
         return self.force.encode(self.force_norm.normalize(w).unsqueeze(0))
 
     def vision_eps(self, cache: VisionCache) -> EpsFn:
-        return lambda a, k: self._vision_unet(a, self._k[k], cache.c_V)
+        """eps_V(a_k, k) in frame T1 (a "sample" network's output converted to noise)."""
+        return epsilon_fn(self.schedule, lambda a, k: self._vision_unet(a, self._k[k], cache.c_V))
 
     def force_eps(self, c_F: torch.Tensor) -> EpsFn:
-        return lambda a, k: self._force_unet(a, self._k[k], c_F)
+        """eps_F(a_k, k) in the frame of its input (T2 in the LAG loop)."""
+        return epsilon_fn(self.schedule, lambda a, k: self._force_unet(a, self._k[k], c_F))
 
     def initial_noise(self, horizon: int, generator: torch.Generator | None = None) -> torch.Tensor:
         """a_T (1, horizon, 10) ~ N(0, I)."""

@@ -7,6 +7,19 @@ k in 0..K-1 (K = 100 training steps). Betas follow Diffusion Policy's
 ``[90, 80, ..., 0]`` for 10 inference steps; the step after k = 0 uses
 alpha_bar = 1 ("set_alpha_to_one"), so the last DDIM update returns the x0 estimate.
 
+Parameterization (``prediction_type``): a network predicts either the noise
+("epsilon", paper Eq. 5 turns it into a clean estimate) or the clean sample itself
+("sample", the default for training here). Everything downstream of a network (DDIM,
+the LAG fusion, the rebase) works on epsilon; :func:`epsilon_fn` converts a "sample"
+output with eps = (a_k - sqrt(abar_k) a0_hat) / sqrt(1 - abar_k). The conversion is affine
+in a0_hat with unit total weight, so fusing converted epsilons with weights summing to 1
+equals fusing the clean estimates, and the rebase of a clean estimate (A a0 + b) agrees
+with the noise rebase (A eps) of Eq. 10. Why "sample": without x0 clipping (which the
+rebase forbids) an epsilon network's error is amplified by sqrt((1 - abar) / abar) in the
+x0 estimate at high noise (x 10 at k = 90 for squaredcos), and a briefly trained one
+misses the demonstrations by far more than their spread; a sample network's x0 error is
+its training error at every k.
+
 x0 clipping is off by default: clipping does not commute with the reference-frame
 rebase, so composed sampling must not clip (DESIGN.md). ``clip_x0`` exists for
 single-policy sampling in the frame the actions are executed in.
@@ -28,7 +41,8 @@ from pydantic import BaseModel, Field, model_validator
 from lag_hw.errors import ConfigurationError
 
 X = TypeVar("X")  # np.ndarray or torch.Tensor
-#: a noise predictor with its conditions closed over: eps = f(a_k (..., H, 10), k)
+#: a noise predictor with its conditions closed over: eps = f(a_k (..., H, 10), k); also the
+#: shape of a raw network function before :func:`epsilon_fn`
 EpsFn = Callable[[Any, int], Any]
 
 
@@ -42,7 +56,8 @@ class NoiseSchedule(BaseModel):
     beta_start: float = Field(1e-4, gt=0, description="linear schedule only")
     beta_end: float = Field(2e-2, gt=0, lt=1, description="linear schedule only")
     num_inference_steps: int = Field(10, ge=1)
-    prediction_type: Literal["epsilon"] = "epsilon"
+    prediction_type: Literal["epsilon", "sample"] = Field(
+        "sample", description="what the network predicts: the noise (epsilon) or the clean actions (sample)")
 
     @model_validator(mode="after")
     def _spacing(self) -> "NoiseSchedule":
@@ -128,17 +143,37 @@ def ddim_sample(schedule: NoiseSchedule, eps_fn: EpsFn, a_T: X, clip_x0: float |
     return a
 
 
-def epsilon_loss(schedule: NoiseSchedule, eps_fn: Callable[[Any, Any], Any], a0: Any, generator: Any = None) -> Any:
-    """Training loss (torch): mean squared error of eps_fn(a_k, k) against the injected noise.
+def to_epsilon(schedule: NoiseSchedule, a_k: X, out: X, k: int) -> X:
+    """A network output at timestep k (int) as noise: itself ("epsilon") or converted from a0_hat ("sample")."""
+    if schedule.prediction_type == "epsilon":
+        return out
+    ab = schedule.alpha_bar(k)
+    return (a_k - ab ** 0.5 * out) / (1 - ab) ** 0.5
 
-    a0: (B, H, D) normalized clean actions; k ~ U{0..K-1} per sample; ``eps_fn(a_k, k (B,))``.
+
+def epsilon_fn(schedule: NoiseSchedule, model_fn: EpsFn) -> EpsFn:
+    """Wrap ``model_fn(a_k, k) -> network output`` into an EpsFn for the samplers and the fusion."""
+    if schedule.prediction_type == "epsilon":
+        return model_fn
+    return lambda a, k: to_epsilon(schedule, a, model_fn(a, k), k)
+
+
+def training_target(schedule: NoiseSchedule, a0: X, eps: X) -> X:
+    """What the network is regressed on: the injected noise or the clean actions."""
+    return eps if schedule.prediction_type == "epsilon" else a0
+
+
+def denoising_loss(schedule: NoiseSchedule, model_fn: Callable[[Any, Any], Any], a0: Any, generator: Any = None) -> Any:
+    """Training loss (torch): mean squared error of model_fn(a_k, k) against :func:`training_target`.
+
+    a0: (B, H, D) normalized clean actions; k ~ U{0..K-1} per sample; ``model_fn(a_k, k (B,))``.
     """
     import torch
 
     B = a0.shape[0]
     k = torch.randint(0, schedule.num_train_timesteps, (B,), generator=generator, device=a0.device)
     eps = torch.randn(a0.shape, generator=generator, dtype=a0.dtype, device=a0.device)
-    return torch.nn.functional.mse_loss(eps_fn(q_sample(schedule, a0, eps, k), k), eps)
+    return torch.nn.functional.mse_loss(model_fn(q_sample(schedule, a0, eps, k), k), training_target(schedule, a0, eps))
 
 
 def _alpha_bar_like(schedule: NoiseSchedule, k: Any, like: Any) -> Any:

@@ -5,7 +5,9 @@ network holds a vision branch pi_V (point cloud -> c_V, UNet over the H_V = 100 
 horizon) and a force branch pi_F (F/T window -> c_F, UNet over the first H_F = 50 steps).
 Both see the same noisy chunk a_k (B, H_V, 10), observed at the same instant t (the camera
 frame time: the F/T window is forced into alignment with the 20 Hz camera) and expressed
-in the TCP frame at t. Its noise prediction is the per-index weighted fusion
+in the TCP frame at t. Its prediction (noise or clean actions, by the schedule's
+prediction_type; fusing either is the same since the conversion is affine with unit
+weight) is the per-index weighted fusion
 
     eps(a_k, k)[i] = w_V(i) pi_V(a_k, k, c_V)[i] + w_F(i) pi_F(a_k[:H_F], k, c_F)[i]   for i < H_F
     eps(a_k, k)[i] = pi_V(a_k, k, c_V)[i]                                                  for i >= H_F

@@ -1,6 +1,7 @@
-"""The DDPM epsilon objective of each policy kind, as one module DistributedDataParallel can wrap.
+"""The DDPM objective of each policy kind, as one module DistributedDataParallel can wrap.
 
-loss = scale * sum_i mean_{h,d} (eps_theta(a_k, k | obs)_i - eps_i)^2, a_k = q_sample(a_0, eps, k).
+loss = scale * sum_i mean_{h,d} (f_theta(a_k, k | obs)_i - y_i)^2, a_k = q_sample(a_0, eps, k),
+y = eps or a_0 by the schedule's ``prediction_type`` (:func:`policies.diffusion.training_target`).
 With scale = 1 / n this is the usual mean; the trainer passes scale = world_size / n_global so
 that DDP's gradient average equals the gradient of the global batch mean.
 
@@ -15,7 +16,7 @@ import torch
 from torch import nn
 
 from policies.actions import ACTION_DIM
-from policies.diffusion import NoiseSchedule, q_sample
+from policies.diffusion import NoiseSchedule, q_sample, training_target
 from policies.nets.force import ForcePolicy
 from policies.nets.vision import VisionPolicy
 from policies.training.config import PolicyKind
@@ -59,7 +60,8 @@ class DiffusionObjective(nn.Module):
     def forward(self, batch: dict[str, torch.Tensor], k: torch.Tensor, eps: torch.Tensor,
                 scale: float) -> torch.Tensor:
         a_k = q_sample(self.schedule, batch["actions"], eps, k)
-        err = (self.predict(a_k, k, batch) - eps).square().flatten(1).mean(dim=1)
+        target = training_target(self.schedule, batch["actions"], eps)
+        err = (self.predict(a_k, k, batch) - target).square().flatten(1).mean(dim=1)
         return err.sum() * scale
 
 

@@ -10,12 +10,15 @@ from policies.diffusion import (
     check_same_schedule,
     ddim_sample,
     ddim_step,
-    epsilon_loss,
+    denoising_loss,
+    epsilon_fn,
     q_sample,
+    to_epsilon,
     x0_estimate,
 )
 
 SCHED = NoiseSchedule()
+EPS_SCHED = NoiseSchedule(prediction_type="epsilon")
 
 
 def gaussian_eps(schedule: NoiseSchedule, mu, s: float):
@@ -93,7 +96,7 @@ def test_clip_x0_is_off_by_default_and_clips_when_asked():
     assert np.allclose(ddim_step(SCHED, a, eps, 0, -1, clip_x0=1.0), 1.0)
 
 
-def test_epsilon_loss_of_the_bayes_optimal_predictor():
+def test_denoising_loss_of_the_bayes_optimal_predictor():
     """For N(mu, s^2 I) data the optimal eps predictor's MSE is E_k[ab s^2 / (ab s^2 + 1 - ab)]."""
     s = 0.5
     mu = torch.linspace(-1, 1, 10, dtype=torch.float64)
@@ -104,9 +107,46 @@ def test_epsilon_loss_of_the_bayes_optimal_predictor():
         ab = table[k][:, None, None]
         return (1 - ab).sqrt() * (a_k - ab.sqrt() * mu) / (ab * s * s + 1 - ab)
 
-    loss = epsilon_loss(SCHED, oracle, a0, torch.Generator().manual_seed(1)).item()
+    loss = denoising_loss(EPS_SCHED, oracle, a0, torch.Generator().manual_seed(1)).item()
     ab = SCHED.alphas_cumprod
     expected = float(np.mean(ab * s * s / (ab * s * s + 1 - ab)))
     assert loss == pytest.approx(expected, rel=0.05)
-    zero = epsilon_loss(SCHED, lambda a, k: torch.zeros_like(a), a0, torch.Generator().manual_seed(1)).item()
+    zero = denoising_loss(EPS_SCHED, lambda a, k: torch.zeros_like(a), a0, torch.Generator().manual_seed(1)).item()
     assert zero == pytest.approx(1.0, rel=0.02) and loss < zero
+
+
+def _optimal_x0(mu, s, ab, a_k):
+    """E[a0 | a_k] for a0 ~ N(mu, s^2 I)."""
+    return mu + ab ** 0.5 * s * s * (a_k - ab ** 0.5 * mu) / (ab * s * s + 1 - ab)
+
+
+def test_sample_prediction_loss_of_the_bayes_optimal_predictor():
+    """The "sample" target is a0: the optimal predictor's MSE is E_k[s^2 (1 - ab) / (ab s^2 + 1 - ab)]."""
+    assert SCHED.prediction_type == "sample"
+    s = 0.5
+    mu = torch.linspace(-1, 1, 10, dtype=torch.float64)
+    a0 = mu + s * torch.randn(4000, 8, 10, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    table = torch.as_tensor(SCHED.alphas_cumprod)
+    loss = denoising_loss(SCHED, lambda a, k: _optimal_x0(mu, s, table[k][:, None, None], a), a0,
+                          torch.Generator().manual_seed(1)).item()
+    ab = SCHED.alphas_cumprod
+    assert loss == pytest.approx(float(np.mean(s * s * (1 - ab) / (ab * s * s + 1 - ab))), rel=0.05)
+    # predicting the noise instead scores badly on the clean target
+    assert denoising_loss(SCHED, lambda a, k: torch.randn_like(a), a0, torch.Generator().manual_seed(1)).item() > 1.0
+
+
+def test_sample_output_converted_to_noise_is_the_optimal_noise_predictor():
+    """epsilon_fn of E[a0 | a_k] equals E[eps | a_k], so DDIM on either parameterization gives one sample."""
+    mu, s = np.linspace(-0.5, 0.5, 10), 0.3
+    rng = np.random.default_rng(4)
+    a_T = rng.normal(0, 1, (64, 10))
+    x0_fn = lambda a, k: _optimal_x0(mu, s, SCHED.alpha_bar(k), a)  # noqa: E731
+    for k in SCHED.timesteps:
+        a = rng.normal(0, 1, (64, 10))
+        assert np.allclose(epsilon_fn(SCHED, x0_fn)(a, k), gaussian_eps(SCHED, mu, s)(a, k), atol=1e-9)
+    assert np.allclose(ddim_sample(SCHED, epsilon_fn(SCHED, x0_fn), a_T),
+                       ddim_sample(EPS_SCHED, gaussian_eps(SCHED, mu, s), a_T), atol=1e-9)
+    # the last DDIM update (to alpha_bar = 1) returns the network's clean estimate itself
+    a = rng.normal(0, 1, (64, 10))
+    assert np.allclose(ddim_step(SCHED, a, to_epsilon(SCHED, a, x0_fn(a, 0), 0), 0, -1), x0_fn(a, 0), atol=1e-9)
+    assert epsilon_fn(EPS_SCHED, x0_fn) is x0_fn

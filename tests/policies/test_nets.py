@@ -2,7 +2,7 @@ import pytest
 import torch
 from pydantic import ValidationError
 
-from policies.diffusion import NoiseSchedule, epsilon_loss
+from policies.diffusion import NoiseSchedule, denoising_loss
 from policies.nets.force import ForcePolicy, ForcePolicyConfig
 from policies.nets.unet1d import ConditionalUnet1D, UNetConfig
 from policies.nets.vision import VisionPolicy, VisionPolicyConfig
@@ -73,7 +73,7 @@ def test_force_policy_learns_a_fixed_trajectory():
     g = _gen(0)
 
     def loss(gen):
-        return epsilon_loss(sched, lambda a, k: pi(a, k, pi.encode(ft)), a0, gen)
+        return denoising_loss(sched, lambda a, k: pi(a, k, pi.encode(ft)), a0, gen)
 
     with torch.no_grad():
         before = loss(_gen(123)).item()  # same timesteps and noise before and after

@@ -9,7 +9,7 @@ import torch
 from lag_hw.errors import ConfigurationError
 from policies.actions import Waypoints
 from policies.checkpoint import load_checkpoint
-from policies.diffusion import ddim_sample
+from policies.diffusion import ddim_sample, epsilon_fn
 from policies.nets.force import ForcePolicy
 from policies.nets.vision import VisionPolicy
 from policies.planners.bundle import PolicyBundleConfig, load_bundle
@@ -31,7 +31,8 @@ def test_loss_decreases_on_a_tiny_dataset(demos, tmp_path):
     result = tr.fit()
     after = evaluation_loss(tr.objective, batch)
     assert result.steps == 150 and result.steps_per_epoch == 19  # 300 samples, batch 16 (last batch of 12 kept)
-    assert before > 0.8  # an untrained net predicts ~0: the loss is about E|eps|^2 = 1
+    # an untrained net predicts ~0: the "sample" loss is about E|a0|^2 of the batch
+    assert before > 0.5 * float(batch["actions"].square().mean()) > 0
     assert after < 0.6 * before, (before, after)
     lines = (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()
     assert len(lines) == 15  # one line per log_every = 10 steps
@@ -75,7 +76,7 @@ def test_joint_checkpoint_is_what_the_sync_planner_runs(demos, tmp_path):
     c = torch.as_tensor(cloud, dtype=torch.float32)[None]
     ft = bundle.force_normalization.normalize(torch.as_tensor(ft_raw, dtype=torch.float32))[None]
     with torch.no_grad():
-        a0 = ddim_sample(bundle.schedule, lambda a, k: joint(a, torch.tensor([k]), c, ft), a_T)
+        a0 = ddim_sample(bundle.schedule, epsilon_fn(bundle.schedule, lambda a, k: joint(a, torch.tensor([k]), c, ft)), a_T)
     actions = bundle.action_normalization.unnormalize(a0[0, :50].double().numpy())
     expected = Waypoints.from_actions(actions, T, 1.0)
     assert np.allclose(wp.T_base_tcp, expected.T_base_tcp, atol=1e-4)
