@@ -224,12 +224,12 @@ class WallClockExecutor:
         except BaseException as exc:  # noqa: BLE001 - recorded and re-raised by stop()
             self.errors.append((c.name, exc))
 
-    def run(self, duration: float) -> None:
-        """Start, run for ``duration`` seconds of wall time, stop."""
+    def run(self, duration: float, stop: Callable[[], bool] | None = None) -> None:
+        """Start, run for ``duration`` seconds of wall time (or until ``stop()``, polled every 50 ms), stop."""
         self.start()
         try:
             end = self.clock.now() + duration
-            while self.clock.now() < end and not self.errors:
+            while self.clock.now() < end and not self.errors and not (stop is not None and stop()):
                 time.sleep(min(0.05, max(0.0, end - self.clock.now())))
         finally:
             self.stop()

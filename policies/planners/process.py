@@ -15,7 +15,9 @@ inference nor rendering can take the loop's GIL.
 :func:`run_with_planner` runs one episode and returns its summary
 (:class:`~policies.planners.process_report.PlannerRunSummary`, as a JSON-ready dict);
 :class:`PlannerRun` is the same in steps (start, wait, close), e.g. to inject a fault while
-it runs. With random weights (no checkpoint) the policy output is physically meaningless:
+it runs. An optional :class:`SceneEpisode` (e.g. a task, :mod:`policies.planners.task_run`)
+sets up the simulation before the loop starts, may end the run early, and reads the
+simulation after the loop stopped, all in this process. With random weights (no checkpoint) the policy output is physically meaningless:
 the controller's safety layer (workspace box, speed limit) keeps the arm safe, which is
 what such a run shows. If the planner process dies, the loop keeps running, the watchdog
 holds and then stops the arm, and :class:`PlannerProcessError` reports the exit code.
@@ -30,6 +32,7 @@ import os
 import time
 import uuid
 from pathlib import Path
+from typing import Protocol
 
 import numpy as np
 
@@ -46,6 +49,19 @@ STOP_OBSERVE_S = 0.3
 POLL_S = 0.01
 
 
+class SceneEpisode(Protocol):
+    """What a run does with the simulation in the loop's process (the planner process only sees sensors)."""
+
+    def setup(self, sim) -> None:
+        """After the devices connected, before the planner process and the loop start (e.g. place objects)."""
+
+    def finished(self) -> bool:
+        """Polled (about every ``POLL_S``) while the loop runs; True ends the run early."""
+
+    def finish(self, sim) -> None:
+        """After the loop stopped, before the devices close (final metrics); also on failures. Idempotent."""
+
+
 class PlannerRun:
     """One episode: the loop and devices here, the planner in a spawned process. Use as a context manager.
 
@@ -59,7 +75,7 @@ class PlannerRun:
     def __init__(self, system_config: SystemConfig, planner_name: str, seconds: float, seed: int = 0,
                  vision_checkpoint: Path | None = None, force_checkpoint: Path | None = None, ft_source: str = "sim",
                  video: Path | None = None, *, planner_config: PlannerConfig | None = None, bundle_config: PolicyBundleConfig | None = None,
-                 controller_config=None, startup_timeout: float = 180.0) -> None:
+                 controller_config=None, startup_timeout: float = 180.0, episode: SceneEpisode | None = None) -> None:
         if planner_name not in PLANNER_NAMES:
             raise ConfigurationError.unknown_name("planner", planner_name, PLANNER_NAMES)
         if ft_source not in FT_SOURCES:
@@ -86,6 +102,8 @@ class PlannerRun:
             update["force_checkpoint"] = Path(force_checkpoint)
         self.bundle_config = bundle.model_copy(update=update)
         self.controller_config = controller_config
+        self.episode = episode
+        self._stop_event = None  # multiprocessing Event: set to end the planner's run early
         self.prefix = f"lagpl_{os.getpid()}_{uuid.uuid4().hex[:8]}"
         self.robot = self.loop = self.controller = None
         self.control = self.sensors = self.publisher = None
@@ -150,6 +168,8 @@ class PlannerRun:
         try:
             arm, ft = self._connect_devices()
             d, sim = arm.description, arm.sim
+            if self.episode is not None:
+                self.episode.setup(sim)
             model = RobotModel(Path(d.model_path), d.joint_names, d.tcp_frame, d.ft_frame)
             self.controller = ImpedanceController(model, d, self.controller_config, expects_ft=ft is not None)
             self.loop = ControlLoop(arm, self.controller, ft=ft)
@@ -171,7 +191,9 @@ class PlannerRun:
             ctx = mp.get_context("spawn")
             parent_conn, child_conn = ctx.Pipe(duplex=False)
             self._conn = parent_conn
-            self.process = ctx.Process(target=process_main.main, args=(spec.model_dump_json(), child_conn),
+            self._stop_event = ctx.Event()
+            self.process = ctx.Process(target=process_main.main,
+                                       args=(spec.model_dump_json(), child_conn, self._stop_event),
                                        name=f"lag-hw:planner:{self.planner_name}", daemon=True)
             self.process.start()
             child_conn.close()
@@ -224,6 +246,8 @@ class PlannerRun:
                                           exit_code=None, summary=self.summary() if self.loop else None)
             if self.loop is not None and self.loop.running:
                 self._note_mode()
+                if self.episode is not None and not self._stop_event.is_set() and self.episode.finished():
+                    self._stop_event.set()  # the planner ends its run and sends its summary
 
     def _child_failed(self, msg: dict) -> None:
         self.process.join(5.0)
@@ -311,12 +335,17 @@ class PlannerRun:
             self._planner_report = {k: v for k, v in msg.items() if k != "kind"}
             self._note_mode()
             self.loop.stop()  # the planner is done: end the episode here, not after its interpreter exits
+            self._finish_episode()
             self.process.join(10.0)
             summary = self.summary()
             summary.video = self._write_video()
             return summary
         finally:
             self.close()
+
+    def _finish_episode(self) -> None:
+        if self.episode is not None and self.robot is not None and self.robot.arm.is_connected:
+            self.episode.finish(self.robot.arm.sim)
 
     def _write_video(self) -> dict | None:
         """Render the recorded states (after the loop stopped: no GL work while it ran)."""
@@ -368,6 +397,7 @@ class PlannerRun:
             try:
                 if self.loop is not None:
                     self.loop.stop()
+                self._finish_episode()
             finally:
                 if self.publisher is not None:
                     self.publisher.detach()

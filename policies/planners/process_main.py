@@ -5,7 +5,8 @@ method; its only inputs are a :class:`PlannerProcessSpec` as JSON text and one e
 a pipe. Messages back are JSON text (``send_bytes``), one object each:
 
 - ``{"kind": "ready"}`` once the proxies, the policies and the planner are built;
-- ``{"kind": "summary", ...}`` after the planner ran ``seconds`` of wall time;
+- ``{"kind": "summary", ...}`` after the planner ran ``seconds`` of wall time (or less, once the
+  control process set the optional ``stop`` event, e.g. because the task succeeded);
 - ``{"kind": "error", "type": ..., "message": ..., "traceback": ...}`` if anything failed
   (then the exit code is 1).
 
@@ -108,7 +109,7 @@ def _wait_for_state(control: ControlChannels, timeout: float) -> float:
     return time.monotonic() - t0
 
 
-def run_planner(spec: PlannerProcessSpec, conn: Connection) -> None:
+def run_planner(spec: PlannerProcessSpec, conn: Connection, stop=None) -> None:
     """Build and run the planner described by ``spec``; report over ``conn`` (see the module docstring)."""
     import torch
 
@@ -143,7 +144,8 @@ def run_planner(spec: PlannerProcessSpec, conn: Connection) -> None:
             waited = _wait_for_state(control, spec.first_state_timeout)
             executor = WallClockExecutor(planner.components, clock, spin_s=0.0)
             t0 = time.monotonic()
-            executor.run(spec.seconds)  # re-raises the first component failure
+            # re-raises the first component failure
+            executor.run(spec.seconds, stop=None if stop is None else stop.is_set)
             elapsed = time.monotonic() - t0
             workers = {}
             for name, stats in planner.summary().items():
@@ -154,7 +156,8 @@ def run_planner(spec: PlannerProcessSpec, conn: Connection) -> None:
                   first_state_wait_s=round(waited, 3), workers=workers, sink=asdict(sink.stats),
                   waypoints_pushed=push.pushed, ft_samples=ft.samples if ft is not None else 0,
                   ft_ring_lost=sensors.wrenches.lost, camera_frames=camera.frames if camera is not None else 0,
-                  weights=list(bundle.sources), controller_mode=arm.controller_status()[0])
+                  weights=list(bundle.sources), controller_mode=arm.controller_status()[0],
+                  stopped_early=stop is not None and stop.is_set())
         finally:
             for d in reversed(devices):
                 d.close()
@@ -163,11 +166,14 @@ def run_planner(spec: PlannerProcessSpec, conn: Connection) -> None:
         control.close()
 
 
-def main(spec_json: str, conn: Connection) -> None:
-    """Process entry point (``multiprocessing`` target): run, report errors, exit 0 or 1."""
+def main(spec_json: str, conn: Connection, stop=None) -> None:
+    """Process entry point (``multiprocessing`` target): run, report errors, exit 0 or 1.
+
+    ``stop``: an optional ``multiprocessing`` Event; once set, the planner ends its run early.
+    """
     code = 0
     try:
-        run_planner(PlannerProcessSpec.model_validate_json(spec_json), conn)
+        run_planner(PlannerProcessSpec.model_validate_json(spec_json), conn, stop)
     except BaseException as exc:  # noqa: BLE001 - everything is reported to the control process
         code = 1
         try:

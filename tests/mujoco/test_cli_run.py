@@ -1,4 +1,6 @@
-"""``lag-hw run --backend mujoco`` end to end, in a subprocess like a user runs it.
+"""``lag-hw run --backend mujoco --task none`` (the empty scene) end to end, in a subprocess like a user runs it.
+
+The default run on a task is tested in tests/planners/test_task_run.py.
 
 The run is wall-clock (the 1 kHz loop thread drives the lockstep simulation), so the
 tests check structure and counts, never speed: a loaded machine may overrun ticks.
@@ -19,7 +21,7 @@ def lag_hw(*args: str, cwd=None) -> subprocess.CompletedProcess:
 
 
 def run_json(*args: str) -> dict:
-    r = lag_hw("run", "--backend", "mujoco", *args, "--json")
+    r = lag_hw("run", "--backend", "mujoco", "--task", "none", *args, "--json")
     assert r.returncode == 0, r.stderr
     assert "Traceback" not in r.stderr
     return json.loads(r.stdout)
@@ -39,7 +41,7 @@ def test_run_drives_the_sim_with_the_controller_in_its_thread():
 
 
 def test_text_summary_is_readable():
-    r = lag_hw("run", "--duration", "1")
+    r = lag_hw("run", "--task", "none", "--duration", "1")
     assert r.returncode == 0, r.stderr
     assert "lag-hw run --backend mujoco: done" in r.stdout
     assert "cycles:" in r.stdout and "wake_late_us:" in r.stdout and "force_norm_range_N:" in r.stdout
