@@ -17,10 +17,11 @@ inference nor rendering can take the loop's GIL.
 :class:`PlannerRun` is the same in steps (start, wait, close), e.g. to inject a fault while
 it runs. An optional :class:`SceneEpisode` (e.g. a task, :mod:`policies.planners.task_run`)
 sets up the simulation before the loop starts, may end the run early, and reads the
-simulation after the loop stopped, all in this process. With random weights (no checkpoint) the policy output is physically meaningless:
-the controller's safety layer (workspace box, speed limit) keeps the arm safe, which is
-what such a run shows. If the planner process dies, the loop keeps running, the watchdog
-holds and then stops the arm, and :class:`PlannerProcessError` reports the exit code.
+simulation after the loop stopped, all in this process. With random weights (no
+checkpoint) the policy output is physically meaningless: the controller's safety layer
+(workspace box, speed limit) keeps the arm safe, which is what such a run shows. If the
+planner process dies, the loop keeps running, the watchdog holds and then stops the arm,
+and :class:`PlannerProcessError` reports the exit code.
 """
 
 from __future__ import annotations

@@ -181,8 +181,9 @@ def run_task(system_config: SystemConfig, task_name: str, planner_name: str = "l
     """Run planner ``planner_name`` on task ``task_name`` in wall clock; the planner run's summary plus ``task``.
 
     ``seconds``: wall time (None: the task's episode time limit); the run ends early once the
-    task succeeded or failed. ``task_options``: the task's config (e.g. its thresholds); ``scene``: the sensors
-    (:class:`~policies.evaluation.spec.SceneOptions`, default evaluation's). Checkpoints: the given ones, else the task's shipped ones under
+    task succeeded or failed. ``task_options``: the task's config (e.g. its thresholds);
+    ``scene``: the sensors (:class:`~policies.evaluation.spec.SceneOptions`, default: as in
+    evaluation). Checkpoints: the given ones, else the task's shipped ones under
     ``checkpoints_root``; ``checkpoints=False`` runs the random weights of ``bundle_config``
     instead (tests, latency studies). Raises ConfigurationError for unknown names, a bad
     placement, missing checkpoints; PlannerProcessError if the planner fails.

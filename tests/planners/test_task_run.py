@@ -30,7 +30,7 @@ SMALL_SCENE = SceneOptions(width=96, height=72)
 
 def lag_hw(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "lag_hw.cli.main", *args], capture_output=True, text=True,
-                          timeout=300)
+                          timeout=300, check=False)
 
 
 def _tiny_run(task: str, seconds: float, **kw) -> dict:
@@ -45,14 +45,16 @@ def test_default_run_is_lag_on_flip_with_the_shipped_checkpoints_and_reports_the
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert s["planner_name"] == "lag" and s["planner_exit_code"] == 0
-    assert s["planner"]["weights"] == [str(CHECKPOINTS_DIR / "flip" / "vision"), str(CHECKPOINTS_DIR / "flip" / "force")]
+    shipped = CHECKPOINTS_DIR / "flip"
+    assert s["planner"]["weights"] == [str(shipped / "vision"), str(shipped / "force")]
     assert s["loop"]["cycles"] > 0 and s["planner"]["workers"]["force"]["queries"] > 0
     t = s["task"]
     assert t["name"] == "flip" and t["placement"] == 0 and t["time_limit_s"] == 1.5
     assert set(t["metrics"]) == {"Push", "Flip"}
     assert isinstance(t["metrics"]["Push"], bool) and t["metrics"]["Flip"] in (0.0, 0.5, 1.0)
     assert t["success"] == (t["metrics"]["Flip"] == 1.0) and t["ended"] in ("success", "failure", "time_limit")
-    assert 0 < t["sim_time_s"] <= 1.5 + 0.1  # lockstep: never more simulated than wall time
+    # lockstep: the episode's simulated time is one control period (1 ms) per loop cycle
+    assert t["sim_time_s"] == pytest.approx(s["loop"]["cycles"] * 1e-3, abs=2e-3)
     # the task scene: both task bodies exist in the loop's simulation, the box on the table
     assert set(t["objects_final_position_m"]) == {"box", "target"}
     box = t["objects_final_position_m"]["box"]
