@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from controllers.config import ControllerConfig
+from controllers.config import ControllerConfig, controller_config_for
 from controllers.controller import ImpedanceController
 from controllers.loop import ControlLoop, LoopStats
 from controllers.model import RobotModel
@@ -68,7 +68,7 @@ def run_scripted_motion(arm: Arm, seconds: float = 8.0, ft: ForceTorqueSensor | 
     """
     d = arm.description
     model = RobotModel(Path(d.model_path), d.joint_names, d.tcp_frame, d.ft_frame)
-    ctl = ImpedanceController(model, d, config, expects_ft=ft is not None)
+    ctl = ImpedanceController(model, d, controller_config_for(arm, config), expects_ft=ft is not None)
     loop = ControlLoop(arm, ctl, ft=ft)
     loop.start()
     try:

@@ -162,7 +162,6 @@ def evaluate_table(out: Path, *, episodes: int = 20, freq_episodes: int = TABLE_
                    workers: int = 2, quick: bool = False, time_limits: dict[str, float] | None = None,
                    progress: bool = True, torch_threads: int = 1) -> TableReport:
     """Run the table suite into ``out`` (see the module docstring)."""
-    from policies.evaluation.plots import plot_frequency
     from policies.evaluation.table import format_table
 
     if quick:
@@ -189,12 +188,26 @@ def evaluate_table(out: Path, *, episodes: int = 20, freq_episodes: int = TABLE_
     table = out / "table.md"
     table.write_text("# LAG-Fusion evaluation (simulation)\n\n"
                      + format_table(aggs, rates, plan.missing, notes))
-    plots = (plot_frequency(aggs, "force_only", ["flip"], out / "freq_force_only.png",
-                            "(a) standalone force policy on Flip"),
-             plot_frequency(aggs, "lag", list(TASK_NAMES), out / "freq_lag.png",
-                            "(b) LAG-Fusion, force branch rate"))
+    plots = frequency_plots(eps, min(freq_episodes, episodes), out)
     videos = tuple(Path(v) for _, v in plan.jobs if v is not None)
     return TableReport(table, results_path, plots, videos, estimate, wall, len(eps))
+
+
+def frequency_aggregates(episodes: list, n_placements: int) -> list:
+    """Aggregates over the episodes on placements 0..n_placements-1 (every rate on the same placements)."""
+    return aggregate([e for e in episodes if e.placement < n_placements])
+
+
+def frequency_plots(episodes: list, n_placements: int, out: Path) -> tuple[Path, Path]:
+    """The frequency study's two plots from the episodes on the first ``n_placements`` placements only,
+    so that every rate (the table's 25 Hz cell included) is measured on the same placements."""
+    from policies.evaluation.plots import plot_frequency
+
+    aggs = frequency_aggregates(episodes, n_placements)
+    return (plot_frequency(aggs, "force_only", ["flip"], out / "freq_force_only.png",
+                           f"(a) standalone force policy on Flip ({n_placements} placements per point)"),
+            plot_frequency(aggs, "lag", list(TASK_NAMES), out / "freq_lag.png",
+                           f"(b) LAG-Fusion, force branch rate ({n_placements} placements per point)"))
 
 
 def _paper_planner():

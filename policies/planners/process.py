@@ -159,6 +159,7 @@ class PlannerRun:
                                       "physics_dt": None, "control_dt": None})
 
     def start(self) -> None:
+        from controllers.config import controller_config_for
         from controllers.controller import ImpedanceController
         from controllers.ipc import ControlChannels, LoopBridge
         from controllers.ipc_sensors import BridgeChain, SensorChannels, SensorLayout, SensorPublisher
@@ -172,7 +173,7 @@ class PlannerRun:
             if self.episode is not None:
                 self.episode.setup(sim)
             model = RobotModel(Path(d.model_path), d.joint_names, d.tcp_frame, d.ft_frame)
-            self.controller = ImpedanceController(model, d, self.controller_config, expects_ft=ft is not None)
+            self.controller = ImpedanceController(model, d, controller_config_for(arm, self.controller_config), expects_ft=ft is not None)
             self.loop = ControlLoop(arm, self.controller, ft=ft)
             layout = SensorLayout(int(sim.model.nq), int(sim.model.nmocap))
             self.control = ControlChannels.create(self.prefix, d.dof)

@@ -25,7 +25,8 @@ def test_help(capsys):
     (["--task", "flip"], ["give --task and --policy"]),
     (["--table", "--task", "flip"], ["leave out --task"]),
     (["--task", "flip", "--policy", "lag", "--episodes", "21"], ["--episodes must be 1..20"]),
-    (["--task", "flip", "--policy", "joint"], ["needs a joint model", "--joint-checkpoint"]),
+    # --quick ignores the shipped checkpoints, so this holds whether or not checkpoints/<task>/joint exists
+    (["--task", "flip", "--policy", "joint", "--quick"], ["needs a joint model", "--joint-checkpoint"]),
 ])
 def test_bad_arguments_are_one_line_errors(tmp_path, capsys, argv, words):
     assert main(["eval", *argv, "--out", str(tmp_path), "--no-progress"]) == 2

@@ -73,3 +73,17 @@ def test_malformed_results_name_the_field(tmp_path):
     bad.write_text('{"format": "lag-hw-eval/1", "episodes": [{"task": "flip"}]}')
     with pytest.raises(ConfigurationError, match=r"results\.episodes\.0\.method"):
         read_results(bad)
+
+
+def test_frequency_study_uses_the_same_placements_at_every_rate(tmp_path):
+    from policies.evaluation.suite import frequency_aggregates, frequency_plots
+
+    # the 25 Hz table cell has 4 placements, the 5 Hz study point 2: the study must use placements 0..1 at both
+    eps = [episode("flip", "lag", k, 25.0, push=k >= 2, flip=0.0, score=0.0) for k in range(4)]
+    eps += [episode("flip", "lag", k, 5.0, push=False, flip=0.0, score=0.0) for k in range(2)]
+    cells = {a.inference_hz: a for a in frequency_aggregates(eps, 2) if a.method == "lag"}
+    assert cells[25.0].episodes == cells[5.0].episodes == 2
+    assert cells[25.0].columns["Push"] == 0.0  # the table cell over 4 placements says 50 %
+    assert {a.inference_hz: a.columns["Push"] for a in aggregate(eps)}[25.0] == 0.5
+    for p in frequency_plots(eps, 2, tmp_path):
+        assert p.is_file() and p.stat().st_size > 1000
