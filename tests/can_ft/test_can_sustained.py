@@ -28,8 +28,11 @@ def test_ten_seconds_at_1khz_lose_no_reading(make_emulator, make_sensor):
         return np.array([20 * x, -15 * x, 10 * x, 4 * x, -3 * x, 2 * x])
 
     emu = make_emulator(wrench=varying, on_reading=lambda i, t, w: sent.append((i, w)))
-    # a generous poll timeout: a loaded shared machine must not turn slowness into retries
-    s = make_sensor(rate_hz=1000.0, poll_timeout=0.05)
+    # A generous poll timeout: a loaded shared machine must not turn slowness into retries. With 50 ms a
+    # fresh-clone CI run once timed out waiting for a sent reading (a stall of the in-process emulator thread
+    # between the two frames of one reading outlasting the timeout and its grace, so the driver correctly
+    # refused to pair the halves); 0.5 s makes that need a stall of over a second.
+    s = make_sensor(rate_hz=1000.0, poll_timeout=0.5)
     samples = []
     s.add_listener(samples.append)
     s.connect()
@@ -39,8 +42,12 @@ def test_ten_seconds_at_1khz_lose_no_reading(make_emulator, make_sensor):
     # A reading the emulator sent just before the silence may still be on its way on a loaded machine
     # (the emulator thread descheduled between counting it and sending its frames): let it arrive, so
     # closing the sensor cannot masquerade as a lost sample. A really lost reading still fails here.
-    wait_until(lambda: len(samples) >= emu.stats.readings_sent, timeout=5.0,
-               what="every reading the emulator sent to reach the driver")
+    try:
+        wait_until(lambda: len(samples) >= emu.stats.readings_sent, timeout=5.0,
+                   what="every reading the emulator sent to reach the driver")
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}: sent {emu.stats.readings_sent}, published {len(samples)}, "
+                             f"driver stats {s.stats}") from None
     s.close()
 
     st = s.stats
