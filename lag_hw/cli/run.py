@@ -19,6 +19,8 @@ BACKENDS = ("mujoco",)
 FT_SOURCES = ("sim", "can")
 #: the defaults of a plain ``lag-hw run``
 DEFAULT_TASK, DEFAULT_POLICY, NO_TASK = "flip", "lag", "none"
+#: s of wall time of a ``--task none`` run without --duration
+NO_TASK_DURATION_S = 10.0
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -67,10 +69,10 @@ def run(args: argparse.Namespace) -> int:
         raise ConfigurationError.unknown_name("F/T source", args.ft, FT_SOURCES)
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise ConfigurationError(f"duration must be a positive number of seconds, got {args.duration}")
-    if args.policy is not None or args.task != NO_TASK:
+    if args.policy is not None:
         from policies.planners.config import PLANNER_NAMES
 
-        if args.policy is not None and args.policy not in PLANNER_NAMES:
+        if args.policy not in PLANNER_NAMES:
             raise ConfigurationError.unknown_name("policy", args.policy, PLANNER_NAMES)
     if args.task != NO_TASK:
         from policies.planners.task_run import check_task_name
@@ -92,11 +94,11 @@ def run(args: argparse.Namespace) -> int:
     elif policy is None:
         from lag_hw.cli.sim_session import run_controlled
 
-        summary = run_controlled(config, duration=args.duration or 10.0, ft_source=args.ft, video=args.video)
+        summary = run_controlled(config, duration=args.duration or NO_TASK_DURATION_S, ft_source=args.ft, video=args.video)
     else:
         from policies.planners.process import run_with_planner
 
-        summary = run_with_planner(config, policy, seconds=args.duration or 10.0, seed=config.seed,
+        summary = run_with_planner(config, policy, seconds=args.duration or NO_TASK_DURATION_S, seed=config.seed,
                                    vision_checkpoint=args.vision_checkpoint, force_checkpoint=args.force_checkpoint,
                                    ft_source=args.ft, video=args.video)
     if args.json:
