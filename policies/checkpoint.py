@@ -20,6 +20,7 @@ from policies.diffusion import NoiseSchedule
 from policies.nets.force import ForcePolicy, ForcePolicyConfig
 from policies.nets.vision import VisionPolicy, VisionPolicyConfig
 from policies.normalization import ActionNormalization, ForceNormalization
+from policies.vision.pointcloud import PointCloudConfig
 
 FORMAT = "lag-hw-policy/1"
 WEIGHTS = "model.safetensors"
@@ -38,6 +39,10 @@ class CheckpointConfig(BaseModel):
     schedule: NoiseSchedule = NoiseSchedule()
     action_normalization: ActionNormalization = ActionNormalization()
     force_normalization: ForceNormalization | None = None
+    point_cloud: PointCloudConfig | None = Field(
+        None, description="vision policies: the RGB-D -> point cloud pipeline (crop, voxel, points) it was "
+                          "trained on, which the planners then use; None: not recorded (force policies, "
+                          "older checkpoints)")
 
 
 def build_policy(config: ForcePolicyConfig | VisionPolicyConfig) -> ForcePolicy | VisionPolicy:

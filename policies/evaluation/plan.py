@@ -72,22 +72,9 @@ def make_spec(task: str, method: str, placement: int, seed: int, checkpoints: Ch
                                                                              voxel_size=0.02)})
     else:
         bundle = PolicyBundleConfig(vision_checkpoint=checkpoints.vision, force_checkpoint=checkpoints.force)
-        points = vision_points(checkpoints.vision)
-        if points is not None:
-            planner = planner.model_copy(update={"point_cloud": planner.point_cloud.model_copy(
-                update={"num_points": points})})
     return EpisodeSpec(task=task, placement=placement, method=method, seed=seed, time_limit_s=time_limit_s,
                        planner=planner, bundle=bundle, torch_threads=torch_threads,
                        joint_checkpoint=checkpoints.joint if METHODS[method].needs_joint else None)
-
-
-def vision_points(vision_checkpoint: Path | None) -> int | None:
-    """Points per cloud the vision checkpoint takes (None without one)."""
-    if vision_checkpoint is None:
-        return None
-    from policies.checkpoint import read_config
-
-    return int(read_config(vision_checkpoint).policy.num_points)
 
 
 def estimate_seconds(specs: Sequence[EpisodeSpec], workers: int, default_limits: dict[str, float]) -> float:

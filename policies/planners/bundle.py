@@ -10,7 +10,8 @@ trajectory in one normalized action space): checkpoints are checked against each
 other (``LagComposer.check_compatible``); a randomly initialised policy adopts the
 schedule and normalizations of the checkpoint beside it, else those of the config.
 :meth:`PolicyBundle.check_planner` refuses a planner whose F/T window or point
-count does not fit the networks.
+count does not fit the networks; :meth:`PolicyBundle.cloud_config` gives the vision
+policy the point-cloud pipeline its checkpoint was trained on.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from policies.nets.force import ForcePolicy, ForcePolicyConfig
 from policies.nets.vision import VisionPolicy, VisionPolicyConfig
 from policies.normalization import ActionNormalization, ForceNormalization
 from policies.planners.config import PlannerConfig
+from policies.vision.pointcloud import PointCloudConfig
 
 
 class PolicyBundleConfig(BaseModel):
@@ -58,23 +60,37 @@ class PolicyBundle:
     force_normalization: ForceNormalization
     sources: tuple[str, str]
     optimize: bool = True
+    point_cloud: PointCloudConfig | None = None  # the vision checkpoint's recorded pipeline, if any
 
     def composer(self, fusion: FusionConfig = FusionConfig()) -> LagComposer:
         """A LagComposer over these networks with the given fusion settings."""
         return LagComposer(self.vision, self.force, self.schedule, self.action_normalization,
                            self.force_normalization, fusion, optimize=self.optimize)
 
+    def cloud_config(self, config: PlannerConfig) -> PointCloudConfig:
+        """The point-cloud pipeline the planner feeds the vision policy: the one recorded in the vision
+        checkpoint unless the planner config names one, which must then be the same."""
+        recorded, asked = self.point_cloud, config.point_cloud
+        if asked is None:
+            return recorded if recorded is not None else PointCloudConfig(num_points=self.vision.config.num_points)
+        if recorded is not None and asked != recorded:
+            raise ConfigurationError(
+                f"the planner's point_cloud {asked.model_dump()} differs from the one the vision policy was trained "
+                f"on {recorded.model_dump()}; leave point_cloud unset to use the checkpoint's")
+        return asked
+
     def check_planner(self, config: PlannerConfig) -> None:
         """Refuse a planner config whose observations do not fit the networks."""
         problems = []
         f, v = self.force.config, self.vision.config
+        cloud = self.cloud_config(config)
         if config.ft_window_steps != f.ft_steps:
             problems.append(f"the F/T window has {config.ft_window_steps} samples (ft_history_s * ft_history_hz) "
                             f"but the force policy takes ft_steps={f.ft_steps}")
         if f.ft_channels != 6:
             problems.append(f"the force policy takes {f.ft_channels} F/T channels, the planner gives 6")
-        if config.point_cloud.num_points != v.num_points:
-            problems.append(f"point_cloud.num_points={config.point_cloud.num_points} but the vision policy "
+        if cloud.num_points != v.num_points:
+            problems.append(f"point_cloud.num_points={cloud.num_points} but the vision policy "
                             f"takes num_points={v.num_points}")
         if v.encoder.in_features != 6:
             problems.append(f"the vision policy takes {v.encoder.in_features} point features, the planner gives 6 (xyz rgb)")
@@ -105,7 +121,9 @@ def load_bundle(config: PolicyBundleConfig = PolicyBundleConfig()) -> PolicyBund
     force = loaded["force"][0] if "force" in loaded else _random_init(ForcePolicy, config.force, config.init_seed + 1)
     sources = (str(config.vision_checkpoint) if "vision" in loaded else "random",
                str(config.force_checkpoint) if "force" in loaded else "random")
-    return PolicyBundle(vision, force, schedule, action_norm, force_norm, sources, config.optimize)  # type: ignore[arg-type]
+    cloud = loaded["vision"][1].point_cloud if "vision" in loaded else None
+    return PolicyBundle(vision, force, schedule, action_norm, force_norm, sources, config.optimize,  # type: ignore[arg-type]
+                        point_cloud=cloud)
 
 
 def _random_init(cls: type, arch: VisionPolicyConfig | ForcePolicyConfig, seed: int) -> torch.nn.Module:

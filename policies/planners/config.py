@@ -79,7 +79,9 @@ class PlannerConfig(BaseModel):
     T_tcp_sensor: FrameTransform = Field(
         FrameTransform(position=(0.0, 0.0, -0.115)),
         description="F/T sensor frame in the TCP frame (default: the shipped simulated arm, tcp 0.115 m below the sensor)")
-    point_cloud: PointCloudConfig = PointCloudConfig()
+    point_cloud: PointCloudConfig | None = Field(
+        None, description="RGB-D -> point cloud pipeline of the vision policy (None: the one recorded in its "
+                          "checkpoint, else the defaults)")
     fusion: FusionConfig = Field(FusionConfig(), description="weights; the ablation mode comes from the planner name")
     execution_margin_s: float = Field(0.04, ge=0, description="waypoints pushed beyond the next expected delivery")
 

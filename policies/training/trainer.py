@@ -197,7 +197,8 @@ class Trainer:
         c = self.config
         policy = c.force if kind == "force" else c.vision
         return CheckpointConfig(policy=policy, schedule=c.schedule, action_normalization=self.action_norm,
-                                force_normalization=c.force_normalization if kind == "force" else None)
+                                force_normalization=c.force_normalization if kind == "force" else None,
+                                point_cloud=None if kind == "force" else c.samples.point_cloud)
 
     def save(self) -> None:
         """Write state/ and policy/ (rank 0 only)."""

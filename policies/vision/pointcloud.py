@@ -24,12 +24,19 @@ class EmptyPointCloudError(LagHwError, ValueError):
 
 
 class PointCloudConfig(BaseModel):
-    """Workspace crop (base frame, m), voxel size (m, 0 = off) and the fixed output size."""
+    """Workspace crop (base frame, m), voxel size (m, 0 = off) and the fixed output size.
+
+    The default crop is the task area in front of the arm, from 4 mm above the table top
+    (z = 0) to 0.3 m: the table plane would otherwise be nearly all of the points (with a
+    crop that kept it, about 6 of 1024 sampled points fell on the Flip box), and the
+    arm's upper links carry nothing the TCP-frame cloud does not already say. A vision
+    checkpoint records the pipeline it was trained on and the planners use that one.
+    """
 
     model_config = {"extra": "forbid", "frozen": True}
 
-    workspace_lower: tuple[float, float, float] = (-0.2, -0.6, -0.05)
-    workspace_upper: tuple[float, float, float] = (1.0, 0.6, 0.8)
+    workspace_lower: tuple[float, float, float] = (0.2, -0.35, 0.004)
+    workspace_upper: tuple[float, float, float] = (0.85, 0.35, 0.3)
     voxel_size: float = Field(0.005, ge=0.0)
     num_points: int = Field(1024, ge=1)
 

@@ -9,7 +9,8 @@ from lag_hw.errors import ConfigurationError
 from policies.checkpoint import CheckpointConfig, save_checkpoint
 from policies.diffusion import NoiseSchedule
 from policies.normalization import ActionNormalization, ForceNormalization
-from policies.planners import PolicyBundleConfig, load_bundle
+from policies.planners import PlannerConfig, PolicyBundleConfig, load_bundle
+from policies.vision.pointcloud import PointCloudConfig
 from tests.planners.conftest import TINY_BUNDLE, TINY_FORCE, TINY_VISION, planner_config
 
 
@@ -30,10 +31,11 @@ def test_random_init_is_seeded_and_leaves_the_global_rng_alone():
 
 
 def _save(tmp_path, model, schedule=NoiseSchedule(num_inference_steps=2), norm=ActionNormalization(position_scale=10.0),
-          name="ck", force_norm=None):
+          name="ck", force_norm=None, point_cloud=None):
     return save_checkpoint(tmp_path / name, model, CheckpointConfig(policy=model.config, schedule=schedule,
                                                                     action_normalization=norm,
-                                                                    force_normalization=force_norm))
+                                                                    force_normalization=force_norm,
+                                                                    point_cloud=point_cloud))
 
 
 def test_checkpoints_load_and_a_random_partner_adopts_their_spaces(tmp_path):
@@ -73,3 +75,21 @@ def test_planner_observations_must_fit_the_networks():
         b.check_planner(planner_config(ft_history_s=0.5).model_copy(
             update={"point_cloud": planner_config().point_cloud.model_copy(update={"num_points": 1024})}))
     assert TINY_VISION.num_points == 64
+
+
+def test_planners_use_the_point_cloud_pipeline_the_vision_checkpoint_records(tmp_path):
+    ref = load_bundle(TINY_BUNDLE)
+    trained_on = PointCloudConfig(workspace_lower=(0.1, -0.2, 0.01), workspace_upper=(0.9, 0.2, 0.4),
+                                  voxel_size=0.004, num_points=TINY_VISION.num_points)
+    v = _save(tmp_path, ref.vision, name="v", point_cloud=trained_on)
+    b = load_bundle(PolicyBundleConfig(vision_checkpoint=v, force=TINY_FORCE, optimize=False))
+    assert b.point_cloud == trained_on
+    unset = PlannerConfig()
+    assert unset.point_cloud is None and b.cloud_config(unset) == trained_on
+    b.check_planner(unset)
+    assert b.cloud_config(PlannerConfig(point_cloud=trained_on)) == trained_on
+    with pytest.raises(ConfigurationError, match="differs from the one the vision policy was trained on"):
+        b.cloud_config(PlannerConfig(point_cloud=trained_on.model_copy(update={"voxel_size": 0.01})))
+    # nothing recorded (random init, older checkpoints): the defaults, at the network's point count
+    assert ref.point_cloud is None
+    assert ref.cloud_config(unset) == PointCloudConfig(num_points=TINY_VISION.num_points)

@@ -48,3 +48,17 @@ def test_frame_to_cloud_is_in_the_tcp_frame(rng):
 def test_config_validation_names_the_problem():
     with pytest.raises(ValidationError, match="workspace_upper"):
         PointCloudConfig(workspace_lower=(0, 0, 0), workspace_upper=(1, 1, 0))
+
+
+def test_default_crop_keeps_objects_on_the_table_and_drops_the_table(rng):
+    """A camera 0.75 m above the table (z = 0) looking down; a 5 cm high block in the middle of the view:
+    the default pipeline keeps only the block's top."""
+    depth = np.full((48, 64), 0.75, dtype=np.float32)
+    depth[20:28, 28:36] = 0.70
+    rgb = np.zeros((48, 64, 3), dtype=np.uint8)
+    T_bc = make_transform(np.diag([1.0, -1.0, -1.0]), [0.5, 0.0, 0.75])
+    frame = RGBDFrame(t=0.0, rgb=rgb, depth=depth, intrinsics=K, T_base_camera=T_bc)
+    cloud = frame_to_cloud(frame, np.eye(4), PointCloudConfig(), rng)
+    assert cloud.shape == (PointCloudConfig().num_points, 6)
+    assert np.allclose(cloud[:, 2], 0.05, atol=1e-5)
+    assert np.all(np.abs(cloud[:, 0] - 0.5) < 0.03) and np.all(np.abs(cloud[:, 1]) < 0.03)

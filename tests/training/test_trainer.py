@@ -13,6 +13,7 @@ from policies.diffusion import ddim_sample, epsilon_fn
 from policies.nets.force import ForcePolicy
 from policies.nets.vision import VisionPolicy
 from policies.planners.bundle import PolicyBundleConfig, load_bundle
+from policies.planners.config import PlannerConfig
 from policies.training.joint import JointNoiseFusion, joint_bundle_config, load_joint
 from policies.training.objective import DiffusionObjective, evaluation_loss
 from policies.training.trainer import Trainer
@@ -48,12 +49,15 @@ def test_checkpoints_load_through_policies_checkpoint_and_the_bundle(demos, tmp_
         for k, v in tr.ema.model.state_dict().items():  # the checkpoint holds the EMA weights
             assert torch.equal(model.state_dict()[k], v)
         assert cfg.action_normalization == tr.action_norm
+        # a vision checkpoint records the point-cloud pipeline it was trained on; the bundle hands it to planners
+        assert cfg.point_cloud == (None if kind == "force" else tr.config.samples.point_cloud)
         runs[kind] = tr
     assert runs["force"].action_norm == runs["vision"].action_norm
     bundle = load_bundle(PolicyBundleConfig(vision_checkpoint=tmp_path / "vision" / "policy",
                                             force_checkpoint=tmp_path / "force" / "policy", optimize=False))
     assert bundle.sources == (str(tmp_path / "vision" / "policy"), str(tmp_path / "force" / "policy"))
     assert bundle.action_normalization == runs["force"].action_norm
+    assert bundle.cloud_config(PlannerConfig()) == runs["vision"].config.samples.point_cloud
     with pytest.raises(ConfigurationError, match="holds a force policy"):
         load_bundle(PolicyBundleConfig(vision_checkpoint=tmp_path / "force" / "policy"))
 
