@@ -16,6 +16,7 @@ from safetensors.torch import load_file, save_file
 
 from lag_hw.errors import ConfigurationError
 from lag_hw.registry import format_validation_error
+from policies.data.schema import CameraSchema
 from policies.diffusion import NoiseSchedule
 from policies.nets.force import ForcePolicy, ForcePolicyConfig
 from policies.nets.vision import VisionPolicy, VisionPolicyConfig
@@ -43,6 +44,9 @@ class CheckpointConfig(BaseModel):
         None, description="vision policies: the RGB-D -> point cloud pipeline (crop, voxel, points) it was "
                           "trained on, which the planners then use; None: not recorded (force policies, "
                           "older checkpoints)")
+    camera: CameraSchema | None = Field(
+        None, description="vision policies: the camera (name, image size in pixels) of the frames it was "
+                          "trained on; evaluation and task runs render that one")
 
 
 def build_policy(config: ForcePolicyConfig | VisionPolicyConfig) -> ForcePolicy | VisionPolicy:

@@ -112,11 +112,12 @@ def run_episode(spec: EpisodeSpec, video: Path | None = None) -> tuple[EpisodeRe
     wall0 = time.perf_counter()
     torch.set_num_threads(spec.torch_threads)
     bundle, planner_cfg = resolve_policies(spec)
+    sc = spec.scene
+    bundle.check_camera(sc.camera, sc.width, sc.height)
     task_options = {} if spec.time_limit_s is None else {"max_duration_s": spec.time_limit_s}
     task = make_task(spec.task, task_options)
     placement = task.evaluation_placements()[spec.placement]
     name = f"eval-{os.getpid()}-{next(_sim_names)}"
-    sc = spec.scene
     arm = MujocoArm(task.arm_config(sim=name))
     ft = MujocoForceTorque(MujocoForceTorqueConfig(sim=name, noise_force_std=sc.ft_noise_force_std,
                                                    noise_torque_std=sc.ft_noise_torque_std, seed=spec.seed))

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from policies.evaluation.checkpoints import CheckpointSet
 from policies.evaluation.methods import METHODS
-from policies.evaluation.spec import EpisodeSpec
+from policies.evaluation.spec import EpisodeSpec, SceneOptions
 
 #: wall s per simulated s at each method's paper rate (measured: lag 1.81, sync 0.96,
 #: vision_only 0.69, force_only 0.75, 2-core shared machine, torch 1 thread, default nets)
@@ -72,8 +72,12 @@ def make_spec(task: str, method: str, placement: int, seed: int, checkpoints: Ch
                                                                              voxel_size=0.02)})
     else:
         bundle = PolicyBundleConfig(vision_checkpoint=checkpoints.vision, force_checkpoint=checkpoints.force)
+    joint = checkpoints.joint if METHODS[method].needs_joint else None
+    # render the camera the vision network was trained on (a joint model's vision branch for 'joint')
+    # the joint model's vision branch is its vision/ checkpoint (policies.training.joint.save_joint)
+    scene = SceneOptions.for_vision_checkpoint(joint / "vision" if joint is not None else bundle.vision_checkpoint)
     return EpisodeSpec(task=task, placement=placement, method=method, seed=seed, time_limit_s=time_limit_s,
-                       planner=planner, bundle=bundle, torch_threads=torch_threads,
+                       planner=planner, bundle=bundle, torch_threads=torch_threads, scene=scene,
                        joint_checkpoint=checkpoints.joint if METHODS[method].needs_joint else None)
 
 

@@ -35,6 +35,19 @@ class SceneOptions(BaseModel):
     ft_noise_force_std: float = Field(0.05, ge=0)
     ft_noise_torque_std: float = Field(0.002, ge=0)
 
+    @classmethod
+    def for_vision_checkpoint(cls, path: Path | None, **options: object) -> "SceneOptions":
+        """The defaults, with the camera (name, pixels) the vision checkpoint at ``path`` was trained on
+        when it records one. A path without a checkpoint is left to the policy loader, which names the
+        problem when the episode starts (and refuses a camera other than the recorded one)."""
+        from policies.checkpoint import CONFIG, read_config
+
+        if path is not None and (Path(path) / CONFIG).is_file():
+            cam = read_config(path).camera
+            if cam is not None:
+                options = {"camera": cam.name, "width": cam.width, "height": cam.height, **options}
+        return cls(**options)
+
 
 class EpisodeSpec(BaseModel):
     """One episode: task, evaluation placement index, method, seed and the settings that shape it.

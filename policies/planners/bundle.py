@@ -24,6 +24,7 @@ from pydantic import BaseModel, Field
 
 from lag_hw.errors import ConfigurationError
 from policies.checkpoint import CheckpointConfig, load_checkpoint
+from policies.data.schema import CameraSchema
 from policies.composer import FusionConfig, LagComposer
 from policies.diffusion import NoiseSchedule
 from policies.nets.force import ForcePolicy, ForcePolicyConfig
@@ -61,6 +62,7 @@ class PolicyBundle:
     sources: tuple[str, str]
     optimize: bool = True
     point_cloud: PointCloudConfig | None = None  # the vision checkpoint's recorded pipeline, if any
+    camera: CameraSchema | None = None  # the camera of the vision checkpoint's training frames, if recorded
 
     def composer(self, fusion: FusionConfig = FusionConfig()) -> LagComposer:
         """A LagComposer over these networks with the given fusion settings."""
@@ -78,6 +80,15 @@ class PolicyBundle:
                 f"the planner's point_cloud {asked.model_dump()} differs from the one the vision policy was trained "
                 f"on {recorded.model_dump()}; leave point_cloud unset to use the checkpoint's")
         return asked
+
+    def check_camera(self, name: str, width: int, height: int) -> None:
+        """Refuse a camera other than the one the vision policy was trained on (a point cloud of another
+        image size has another density over the same surfaces, which the network never saw)."""
+        c = self.camera
+        if c is not None and (c.name, c.width, c.height) != (name, width, height):
+            raise ConfigurationError(
+                f"the vision policy was trained on camera {c.name!r} at {c.width}x{c.height} px, this scene "
+                f"renders {name!r} at {width}x{height}; use that camera and size (SceneOptions.for_vision_checkpoint)")
 
     def check_planner(self, config: PlannerConfig) -> None:
         """Refuse a planner config whose observations do not fit the networks."""
@@ -121,9 +132,10 @@ def load_bundle(config: PolicyBundleConfig = PolicyBundleConfig()) -> PolicyBund
     force = loaded["force"][0] if "force" in loaded else _random_init(ForcePolicy, config.force, config.init_seed + 1)
     sources = (str(config.vision_checkpoint) if "vision" in loaded else "random",
                str(config.force_checkpoint) if "force" in loaded else "random")
-    cloud = loaded["vision"][1].point_cloud if "vision" in loaded else None
+    vision_ck = loaded["vision"][1] if "vision" in loaded else None
     return PolicyBundle(vision, force, schedule, action_norm, force_norm, sources, config.optimize,  # type: ignore[arg-type]
-                        point_cloud=cloud)
+                        point_cloud=vision_ck.point_cloud if vision_ck else None,
+                        camera=vision_ck.camera if vision_ck else None)
 
 
 def _random_init(cls: type, arch: VisionPolicyConfig | ForcePolicyConfig, seed: int) -> torch.nn.Module:

@@ -206,6 +206,10 @@ def run_task(system_config: SystemConfig, task_name: str, planner_name: str = "l
         found = resolve_checkpoints(task_name, vision_checkpoint, force_checkpoint, checkpoints_root)
         vision_checkpoint, force_checkpoint = found.vision, found.force
     planner_config = planner_config or PlannerConfig()
+    if scene is None:
+        from policies.evaluation.spec import SceneOptions
+
+        scene = SceneOptions.for_vision_checkpoint(vision_checkpoint)  # the camera the policy was trained on
     config = task_system_config(system_config, task, seed, camera_fps=planner_config.camera_hz, scene=scene)
     run = PlannerRun(config, planner_name, seconds, seed, vision_checkpoint, force_checkpoint, ft_source, video,
                      planner_config=planner_config, bundle_config=bundle_config or PolicyBundleConfig(),

@@ -24,7 +24,7 @@ import torch
 from numpy.typing import NDArray
 
 from lag_hw.errors import ConfigurationError
-from policies.data import Dataset, Episode, action_chunk, ft_window, sample_indices
+from policies.data import CameraSchema, Dataset, Episode, action_chunk, ft_window, sample_indices
 from policies.data.errors import DatasetError
 from policies.normalization import ActionNormalization
 from policies.training.config import TrainConfig
@@ -122,6 +122,12 @@ def _ft(episode: Episode, times: NDArray[np.float64], config: TrainConfig, T_tcp
     f = config.force
     w = ft_window(episode.ft, times, duration_s=f.ft_steps / 100.0, rate_hz=100.0, T_out_ft=T_tcp_ft)
     return config.force_normalization.normalize(w)
+
+
+def camera_schema(ds: Dataset, config: TrainConfig) -> CameraSchema:
+    """The camera (name, image size) whose frames a vision or joint policy trains on."""
+    name = _camera(ds, config)
+    return next(c for c in ds.schema.cameras if c.name == name)
 
 
 def _camera(ds: Dataset, config: TrainConfig) -> str:

@@ -37,7 +37,7 @@ from policies.training.ema import EMA
 from policies.training.joint import save_joint
 from policies.training.objective import STREAM_NOISE, STREAM_ORDER, DiffusionObjective, build_network, derived_seed, draw_noise
 from policies.training.cache import load_or_build
-from policies.training.samples import PolicySamples, fit_action_normalization, open_dataset
+from policies.training.samples import PolicySamples, camera_schema, fit_action_normalization, open_dataset
 from policies.training.state import TrainState, load_state, replace_dir, save_state
 
 
@@ -85,6 +85,7 @@ class Trainer:
             raise ConfigurationError(f"{c.out} already holds a training run; pass --resume to continue it "
                                      "or choose another --out")
         ds = open_dataset(c)
+        self.camera = None if c.kind == "force" else camera_schema(ds, c)
         self.action_norm = fit_action_normalization(ds, c)
         self.samples = PolicySamples(load_or_build(ds, c, self.action_norm, write=self.ctx.is_main))
         self.horizon = int(self.samples.arrays.actions.shape[1])
@@ -198,7 +199,8 @@ class Trainer:
         policy = c.force if kind == "force" else c.vision
         return CheckpointConfig(policy=policy, schedule=c.schedule, action_normalization=self.action_norm,
                                 force_normalization=c.force_normalization if kind == "force" else None,
-                                point_cloud=None if kind == "force" else c.samples.point_cloud)
+                                point_cloud=None if kind == "force" else c.samples.point_cloud,
+                                camera=None if kind == "force" else self.camera)
 
     def save(self) -> None:
         """Write state/ and policy/ (rank 0 only)."""

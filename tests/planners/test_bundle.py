@@ -31,11 +31,11 @@ def test_random_init_is_seeded_and_leaves_the_global_rng_alone():
 
 
 def _save(tmp_path, model, schedule=NoiseSchedule(num_inference_steps=2), norm=ActionNormalization(position_scale=10.0),
-          name="ck", force_norm=None, point_cloud=None):
+          name="ck", force_norm=None, point_cloud=None, camera=None):
     return save_checkpoint(tmp_path / name, model, CheckpointConfig(policy=model.config, schedule=schedule,
                                                                     action_normalization=norm,
                                                                     force_normalization=force_norm,
-                                                                    point_cloud=point_cloud))
+                                                                    point_cloud=point_cloud, camera=camera))
 
 
 def test_checkpoints_load_and_a_random_partner_adopts_their_spaces(tmp_path):
@@ -93,3 +93,23 @@ def test_planners_use_the_point_cloud_pipeline_the_vision_checkpoint_records(tmp
     # nothing recorded (random init, older checkpoints): the defaults, at the network's point count
     assert ref.point_cloud is None
     assert ref.cloud_config(unset) == PointCloudConfig(num_points=TINY_VISION.num_points)
+
+
+def test_scenes_render_the_camera_the_vision_checkpoint_was_trained_on(tmp_path):
+    from policies.data import CameraSchema
+    from policies.evaluation.checkpoints import CheckpointSet
+    from policies.evaluation.plan import make_spec
+    from policies.evaluation.spec import SceneOptions
+
+    ref = load_bundle(TINY_BUNDLE)
+    v = _save(tmp_path, ref.vision, name="v", camera=CameraSchema(name="scene_camera", width=160, height=120))
+    scene = SceneOptions.for_vision_checkpoint(v)
+    assert (scene.camera, scene.width, scene.height) == ("scene_camera", 160, 120)
+    assert SceneOptions.for_vision_checkpoint(None) == SceneOptions()
+    spec = make_spec("flip", "vision_only", 0, 0, CheckpointSet(vision=v))  # evaluation episodes render it
+    assert (spec.scene.width, spec.scene.height) == (160, 120)
+    b = load_bundle(PolicyBundleConfig(vision_checkpoint=v, force=TINY_FORCE, optimize=False))
+    b.check_camera("scene_camera", 160, 120)
+    with pytest.raises(ConfigurationError, match="trained on camera 'scene_camera' at 160x120 px.*320x240"):
+        b.check_camera("scene_camera", 320, 240)
+    ref.check_camera("anything", 1, 1)  # nothing recorded: nothing to refuse

@@ -9,6 +9,7 @@ import torch
 from lag_hw.errors import ConfigurationError
 from policies.actions import Waypoints
 from policies.checkpoint import load_checkpoint
+from policies.data import Dataset
 from policies.diffusion import ddim_sample, epsilon_fn
 from policies.nets.force import ForcePolicy
 from policies.nets.vision import VisionPolicy
@@ -51,6 +52,7 @@ def test_checkpoints_load_through_policies_checkpoint_and_the_bundle(demos, tmp_
         assert cfg.action_normalization == tr.action_norm
         # a vision checkpoint records the point-cloud pipeline it was trained on; the bundle hands it to planners
         assert cfg.point_cloud == (None if kind == "force" else tr.config.samples.point_cloud)
+        assert cfg.camera == (None if kind == "force" else Dataset(demos).schema.cameras[0])
         runs[kind] = tr
     assert runs["force"].action_norm == runs["vision"].action_norm
     bundle = load_bundle(PolicyBundleConfig(vision_checkpoint=tmp_path / "vision" / "policy",
