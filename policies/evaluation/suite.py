@@ -162,7 +162,7 @@ def evaluate_table(out: Path, *, episodes: int = 20, freq_episodes: int = TABLE_
                    workers: int = 2, quick: bool = False, time_limits: dict[str, float] | None = None,
                    progress: bool = True, torch_threads: int = 1) -> TableReport:
     """Run the table suite into ``out`` (see the module docstring)."""
-    from policies.evaluation.table import format_table
+    from policies.evaluation.table import table_markdown
 
     if quick:
         episodes, freq_episodes = min(episodes, 1), min(freq_episodes, 1)
@@ -186,8 +186,7 @@ def evaluate_table(out: Path, *, episodes: int = 20, freq_episodes: int = TABLE_
     aggs = aggregate(eps)
     rates = {m: METHODS[m].inference_hz(_paper_planner()) for m in TABLE_METHODS}
     table = out / "table.md"
-    table.write_text("# LAG-Fusion evaluation (simulation)\n\n"
-                     + format_table(aggs, rates, plan.missing, notes))
+    table.write_text(table_markdown(eps, aggs, rates, plan.missing, notes))
     plots = frequency_plots(eps, min(freq_episodes, episodes), out)
     videos = tuple(Path(v) for _, v in plan.jobs if v is not None)
     return TableReport(table, results_path, plots, videos, estimate, wall, len(eps))

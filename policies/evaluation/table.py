@@ -4,6 +4,10 @@ One row per method (in :data:`~policies.evaluation.methods.TABLE_METHODS` order)
 method's table rate; a cell is the aggregate over that method's episodes on the task
 ("n/a" when the task was not run). A method that could not be run (e.g. no joint model)
 keeps its row with its cells of that task "missing", and the reason goes into the notes under the table.
+
+:func:`format_safety_stops` is a second, smaller table beside it: per row and task, how many
+episodes ended with the controller's safety fault latched (e.g. the contact-force reflex), which
+the task metrics alone do not show.
 """
 
 from __future__ import annotations
@@ -11,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from policies.evaluation.methods import METHODS, TABLE_METHODS
-from policies.evaluation.results import TASK_COLUMNS, Aggregate
+from policies.evaluation.results import TASK_COLUMNS, Aggregate, EpisodeResult
 
 HEADER = ("Policy", "Modular", "Inference Hz", "Push", "Flip", "Contact", "Score")
 COLUMN_TASK = {col: task for task, cols in TASK_COLUMNS.items() for col, _ in cols}
@@ -58,3 +62,32 @@ def format_table(aggregates: Sequence[Aggregate], rates: Mapping[str, float],
             lines.append(f"{METHODS[name].label} on {tasks}: missing ({reason}).")
     lines += list(notes)
     return "\n".join(lines) + "\n"
+
+
+def format_safety_stops(episodes: Sequence[EpisodeResult], rates: Mapping[str, float],
+                        methods: Sequence[str] = TABLE_METHODS) -> str:
+    """Markdown: per method (at its table rate) and task, ``k / n`` episodes that ended with a latched
+    controller fault, and the fault kinds seen (``contact_force``, ...); "n/a" where nothing ran."""
+    tasks = list(TASK_COLUMNS)
+    rows = ["| Policy | Inference Hz | " + " | ".join(f"{t} stops" for t in tasks) + " | fault kinds |",
+            "|---|:---:|" + ":---:|" * len(tasks) + "---|"]
+    for name in methods:
+        rate = rates[name]
+        kinds: dict[str, None] = {}
+        cells = []
+        for task in tasks:
+            eps = [e for e in episodes if e.method == name and e.task == task and abs(e.inference_hz - rate) < 1e-9]
+            stopped = [e for e in eps if e.controller_fault is not None]
+            for e in stopped:
+                kinds[e.controller_fault.split(":", 1)[0]] = None
+            cells.append(f"{len(stopped)} / {len(eps)}" if eps else "n/a")
+        rows.append("| " + " | ".join([METHODS[name].label, _hz(rate), *cells, ", ".join(kinds) or "--"]) + " |")
+    return "\n".join(rows) + "\n"
+
+
+def table_markdown(episodes: Sequence[EpisodeResult], aggregates: Sequence[Aggregate], rates: Mapping[str, float],
+                   missing: Mapping[str, Mapping[str, str]] | None = None, notes: Sequence[str] = ()) -> str:
+    """The whole ``table.md``: title, Table 1 with its notes, then the safety stops."""
+    return ("# LAG-Fusion evaluation (simulation)\n\n" + format_table(aggregates, rates, missing, notes)
+            + "\nSafety stops: episodes that ended with a latched controller fault (from then on the controller holds the arm and refuses targets).\n\n"
+            + format_safety_stops(episodes, rates))

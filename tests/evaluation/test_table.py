@@ -6,7 +6,7 @@ import pytest
 
 from lag_hw.errors import ConfigurationError
 from policies.evaluation.results import EpisodeResult, RunResults, aggregate, read_results, write_results
-from policies.evaluation.table import format_table
+from policies.evaluation.table import format_safety_stops, format_table
 
 RATES = {"vision_only": 2.0, "joint": 5.0, "sync": 5.0, "lag": 25.0, "lag_no_rebase": 25.0, "lag_const_weights": 25.0}
 
@@ -87,3 +87,14 @@ def test_frequency_study_uses_the_same_placements_at_every_rate(tmp_path):
     assert {a.inference_hz: a.columns["Push"] for a in aggregate(eps)}[25.0] == 0.5
     for p in frequency_plots(eps, 2, tmp_path):
         assert p.is_file() and p.stat().st_size > 1000
+
+
+def test_safety_stops_count_latched_faults_per_row_and_task():
+    eps = list(fixed_results().episodes)
+    eps[6] = eps[6].model_copy(update={"controller_fault": "contact_force: contact force 80.0 N above 60.0 N"})
+    eps[8] = eps[8].model_copy(update={"controller_fault": "workspace: TCP outside the box"})  # lag at 5 Hz: not the row
+    text = format_safety_stops(eps, RATES)
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in text.splitlines()[2:]}
+    assert rows["LAG-Fusion (ours)"] == "| LAG-Fusion (ours) | 25 Hz | 0 / 2 | 1 / 2 | contact_force |"
+    assert rows["RISE (vision policy)"] == "| RISE (vision policy) | 2 Hz | 0 / 2 | 0 / 2 | -- |"
+    assert rows["Synchronous Composition"] == "| Synchronous Composition | 5 Hz | 0 / 2 | n/a | -- |"
