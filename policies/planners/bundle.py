@@ -24,8 +24,8 @@ from pydantic import BaseModel, Field
 
 from lag_hw.errors import ConfigurationError
 from policies.checkpoint import CheckpointConfig, load_checkpoint
-from policies.data.schema import CameraSchema
 from policies.composer import FusionConfig, LagComposer
+from policies.data.schema import CameraSchema
 from policies.diffusion import NoiseSchedule
 from policies.nets.force import ForcePolicy, ForcePolicyConfig
 from policies.nets.vision import VisionPolicy, VisionPolicyConfig
