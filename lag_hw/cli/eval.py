@@ -35,8 +35,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--joint-checkpoint", type=Path, default=None,
                    help="joint (Training-Time Noise Fusion) model directory, for --policy joint")
     p.add_argument("--seed", type=int, default=0, help="seed of the diffusion noise and sensor noise (default 0)")
-    p.add_argument("--workers", type=int, default=None, help="episode processes in parallel (default 2, or fewer cores); the cores are split "
-                        "between them (torch threads = cores / workers), so run one eval command at a time")
+    p.add_argument("--workers", type=int, default=None,
+                   help="episode processes in parallel (default 2, or fewer cores); the cores are split between "
+                        "them (torch threads = cores / workers), so run one eval command at a time")
     p.add_argument("--time-limit", type=float, default=None, metavar="S",
                    help="episode time limit in simulated seconds (default: the task's own; --table: 15 s)")
     p.add_argument("--freq-episodes", type=int, default=None, metavar="N",

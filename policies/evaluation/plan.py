@@ -73,12 +73,12 @@ def make_spec(task: str, method: str, placement: int, seed: int, checkpoints: Ch
     else:
         bundle = PolicyBundleConfig(vision_checkpoint=checkpoints.vision, force_checkpoint=checkpoints.force)
     joint = checkpoints.joint if METHODS[method].needs_joint else None
-    # render the camera the vision network was trained on (a joint model's vision branch for 'joint')
-    # the joint model's vision branch is its vision/ checkpoint (policies.training.joint.save_joint)
+    # render the camera the vision network was trained on; for 'joint' that is the joint model's vision/
+    # checkpoint (policies.training.joint.save_joint)
     scene = SceneOptions.for_vision_checkpoint(joint / "vision" if joint is not None else bundle.vision_checkpoint)
     return EpisodeSpec(task=task, placement=placement, method=method, seed=seed, time_limit_s=time_limit_s,
                        planner=planner, bundle=bundle, torch_threads=torch_threads, scene=scene,
-                       joint_checkpoint=checkpoints.joint if METHODS[method].needs_joint else None)
+                       joint_checkpoint=joint)
 
 
 def estimate_seconds(specs: Sequence[EpisodeSpec], workers: int, default_limits: dict[str, float]) -> float:

@@ -183,10 +183,9 @@ def evaluate_table(out: Path, *, episodes: int = 20, freq_episodes: int = TABLE_
     results = RunResults(episodes=eps, notes=notes,
                          settings=_settings(seed, workers, wall, plan.checkpoints, estimate))
     results_path = write_results(out / "results.json", results)
-    aggs = aggregate(eps)
     rates = {m: METHODS[m].inference_hz(_paper_planner()) for m in TABLE_METHODS}
     table = out / "table.md"
-    table.write_text(table_markdown(eps, aggs, rates, plan.missing, notes))
+    table.write_text(table_markdown(eps, rates, plan.missing, notes))
     plots = frequency_plots(eps, min(freq_episodes, episodes), out)
     videos = tuple(Path(v) for _, v in plan.jobs if v is not None)
     return TableReport(table, results_path, plots, videos, estimate, wall, len(eps))

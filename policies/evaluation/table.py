@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 
 from policies.evaluation.methods import METHODS, TABLE_METHODS
-from policies.evaluation.results import TASK_COLUMNS, Aggregate, EpisodeResult
+from policies.evaluation.results import TASK_COLUMNS, Aggregate, EpisodeResult, aggregate
 
 HEADER = ("Policy", "Modular", "Inference Hz", "Push", "Flip", "Contact", "Score")
 COLUMN_TASK = {col: task for task, cols in TASK_COLUMNS.items() for col, _ in cols}
@@ -85,9 +85,10 @@ def format_safety_stops(episodes: Sequence[EpisodeResult], rates: Mapping[str, f
     return "\n".join(rows) + "\n"
 
 
-def table_markdown(episodes: Sequence[EpisodeResult], aggregates: Sequence[Aggregate], rates: Mapping[str, float],
+def table_markdown(episodes: Sequence[EpisodeResult], rates: Mapping[str, float],
                    missing: Mapping[str, Mapping[str, str]] | None = None, notes: Sequence[str] = ()) -> str:
     """The whole ``table.md``: title, Table 1 with its notes, then the safety stops."""
-    return ("# LAG-Fusion evaluation (simulation)\n\n" + format_table(aggregates, rates, missing, notes)
-            + "\nSafety stops: episodes that ended with a latched controller fault (from then on the controller holds the arm and refuses targets).\n\n"
+    return ("# LAG-Fusion evaluation (simulation)\n\n" + format_table(aggregate(episodes), rates, missing, notes)
+            + "\nSafety stops: episodes that ended with a latched controller fault (from then on the controller "
+              "holds the arm and refuses targets).\n\n"
             + format_safety_stops(episodes, rates))
