@@ -8,7 +8,8 @@ One tick (:meth:`ImpedanceController.step`), all in the loop's time ``now`` (s):
 3. by mode: TRACK samples the trajectory buffer and shapes it (workspace clip, TCP
    speed limit) for the impedance law; HOLD keeps the shaped target (F/T stale, or the
    planner silent for ``watchdog_hold_after``: no waypoint arrived and the newest one's
-   time has passed); STOP (planner silent for
+   time has passed; or no target yet since the reset: a planner still starting up holds
+   the start pose, it is not a silent one); STOP (planner silent for
    ``watchdog_stop_after``, a damped stop) and FAULT (latched) switch to the joint-space
    hold controller at the configuration where they began (kept inside the soft joint
    limits), independent of the Cartesian gains;
@@ -328,9 +329,12 @@ class ImpedanceController:
         if self.latch.latched:
             mode = Mode.FAULT
         else:
-            # Silent = no new waypoint arrived and the queued trajectory has run out.
+            # Silent = no new waypoint arrived and the queued trajectory has run out. The watchdog
+            # arms with the first accepted target: before it, the planner has not started yet.
             silent = now - self.buffer.last_activity
-            if silent > cfg.watchdog_stop_after:
+            if self.buffer.stats.accepted == 0:
+                mode = Mode.HOLD if silent > cfg.watchdog_hold_after or not self._ft_fresh else Mode.TRACK
+            elif silent > cfg.watchdog_stop_after:
                 if self._mode is not Mode.STOP:
                     self.stats.watchdog_stops += 1
                     self._begin_hold(terms)

@@ -140,6 +140,22 @@ def test_silent_planner_hold_then_damped_stop_with_small_drift(make_rig):
     assert rig.controller.mode is Mode.TRACK
 
 
+def test_watchdog_arms_with_the_first_target_a_starting_planner_is_not_a_silent_one(make_rig):
+    rig = make_rig(safety(watchdog_hold_after=0.1, watchdog_stop_after=0.5))
+    rows, probe = rig.record()
+    rig.run(1.5, on_tick=probe)  # no target yet (a planner still loading its networks)
+    modes = [r[4] for r in rows]
+    assert "stop" not in modes and modes[-1] == "hold" and rig.controller.stats.watchdog_stops == 0
+    p = np.array([r[3] for r in rows])
+    assert np.linalg.norm(p - rig.T0[:3, 3], axis=1).max() < 0.002  # the start pose is held
+    now = rig.clock.now()
+    rig.controller.push_target(now + 0.02, rig.T0, now)  # the first target arms the watchdog
+    rig.run(0.01)
+    assert rig.controller.mode is Mode.TRACK
+    rig.run(1.0)  # then silence: hold, then the damped stop as usual
+    assert rig.controller.mode is Mode.STOP and rig.controller.stats.watchdog_stops == 1
+
+
 # 3 ------------------------------------------------------------------------------------------
 def test_target_jump_is_rate_limited_to_the_tcp_speed_limit(make_rig, panda_model):
     rig = make_rig()
