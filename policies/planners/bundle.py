@@ -34,6 +34,20 @@ from policies.planners.config import PlannerConfig
 from policies.vision.pointcloud import PointCloudConfig
 
 
+def check_trained_camera(trained: CameraSchema | None, name: str, width: int, height: int, fix: str) -> None:
+    """Raise ConfigurationError (ending with ``fix``) when camera ``name`` at ``width`` x ``height`` px is not
+    ``trained``, the camera a vision checkpoint was trained on (None: nothing recorded, nothing refused).
+
+    A point cloud of another image size has another density over the same surfaces, and another
+    camera another viewpoint: observations the network never saw.
+    """
+    c = trained
+    if c is not None and (c.name, c.width, c.height) != (name, width, height):
+        raise ConfigurationError(
+            f"the vision policy was trained on camera {c.name!r} at {c.width}x{c.height} px, this scene "
+            f"renders {name!r} at {width}x{height}; {fix}")
+
+
 class PolicyBundleConfig(BaseModel):
     """Where the two policies come from, and what a random init uses."""
 
@@ -82,13 +96,9 @@ class PolicyBundle:
         return asked
 
     def check_camera(self, name: str, width: int, height: int) -> None:
-        """Refuse a camera other than the one the vision policy was trained on (a point cloud of another
-        image size has another density over the same surfaces, which the network never saw)."""
-        c = self.camera
-        if c is not None and (c.name, c.width, c.height) != (name, width, height):
-            raise ConfigurationError(
-                f"the vision policy was trained on camera {c.name!r} at {c.width}x{c.height} px, this scene "
-                f"renders {name!r} at {width}x{height}; use that camera and size (SceneOptions.for_vision_checkpoint)")
+        """Refuse a camera other than the one the vision policy was trained on (see :func:`check_trained_camera`)."""
+        check_trained_camera(self.camera, name, width, height,
+                             "use that camera and size (SceneOptions.for_vision_checkpoint)")
 
     def check_planner(self, config: PlannerConfig) -> None:
         """Refuse a planner config whose observations do not fit the networks."""

@@ -155,6 +155,13 @@ class PlannerRun:
             raise ConfigurationError(f"a planner run renders the camera from a mirror of the simulation: camera "
                                      f"driver must be 'mujoco', got {spec.driver!r}")
         cfg = self.system_config.robot.driver_config("camera")
+        vision = self.bundle_config.vision_checkpoint
+        if vision is not None:
+            from policies.planners.bundle import check_trained_camera
+
+            check_trained_camera(trained_camera(vision), cfg.camera, cfg.width, cfg.height,
+                                 "set robot.camera.options camera / width / height to those (or leave them unset "
+                                 "in the config: a planner run then uses the checkpoint's)")
         return cfg.model_copy(update={"sim": f"{self.prefix}_mirror", "model": sim.settings.model,
                                       "physics_dt": None, "control_dt": None})
 
@@ -422,6 +429,33 @@ class PlannerRun:
         self.close()
 
 
+def trained_camera(vision_checkpoint: Path):
+    """The camera (:class:`policies.data.schema.CameraSchema`) a vision checkpoint's training frames came
+    from, or None when it records none (or ``vision_checkpoint`` holds no checkpoint config)."""
+    from policies.checkpoint import CONFIG, read_config
+
+    path = Path(vision_checkpoint)
+    return read_config(path).camera if (path / CONFIG).is_file() else None
+
+
+def with_trained_camera(system_config: SystemConfig, vision_checkpoint: Path | None) -> SystemConfig:
+    """``system_config`` with the MuJoCo camera options the config leaves unset (``camera``, ``width``,
+    ``height``) taken from the camera the vision checkpoint was trained on; options the config sets are
+    kept (:class:`PlannerRun` refuses them if they differ)."""
+    robot = system_config.robot
+    spec = robot.camera
+    trained = trained_camera(vision_checkpoint) if vision_checkpoint is not None else None
+    if spec is None or spec.driver != "mujoco" or trained is None:
+        return system_config
+    recorded = {"camera": trained.name, "width": trained.width, "height": trained.height}
+    camera = {"driver": spec.driver, "options": {**recorded, **spec.options}}
+    try:
+        new_robot = type(robot).model_validate({**robot.model_dump(), "camera": camera})
+    except ValueError as exc:
+        raise ConfigurationError(f"the vision checkpoint's camera does not fit the robot config: {exc}") from None
+    return system_config.model_copy(update={"robot": new_robot})
+
+
 def run_with_planner(system_config: SystemConfig, planner_name: str, seconds: float, seed: int = 0,
                      vision_checkpoint: Path | None = None, force_checkpoint: Path | None = None,
                      ft_source: str = "sim", video: Path | None = None, *,
@@ -433,11 +467,13 @@ def run_with_planner(system_config: SystemConfig, planner_name: str, seconds: fl
     controller; the planner (random weights seeded by ``seed`` unless checkpoints are
     given) runs in a spawned process on shared memory. ``ft_source``: 'sim' (the
     simulated sensor) or 'can' (the same wrench through the ATI Net CAN emulator and
-    driver on a virtual bus, in this process). ``video``: an .mp4 rendered after the run
-    from states recorded at 20 Hz. Returns :meth:`PlannerRunSummary.as_dict` (JSON-ready);
+    driver on a virtual bus, in this process). The camera renders what the vision checkpoint
+    was trained on, unless the config sets its options (:func:`with_trained_camera`).
+    ``video``: an .mp4 rendered after the run from states recorded at 20 Hz. Returns :meth:`PlannerRunSummary.as_dict` (JSON-ready);
     raises ConfigurationError for bad names/configs and PlannerProcessError (``exit_code``,
     ``summary``) when the planner process fails or dies.
     """
+    system_config = with_trained_camera(system_config, vision_checkpoint)
     with PlannerRun(system_config, planner_name, seconds, seed, vision_checkpoint, force_checkpoint, ft_source,
                     video, planner_config=planner_config, bundle_config=bundle_config,
                     controller_config=controller_config) as run:

@@ -96,3 +96,33 @@ def test_bad_arguments_are_refused_before_anything_starts():
         run_with_planner(cfg, "lag", 1.0, ft_source="usb")
     with pytest.raises(ConfigurationError, match="checkpoint directory"):
         run_with_planner(cfg, "lag", 1.0, vision_checkpoint="/nonexistent/ckpt")
+
+
+def _tiny_vision_checkpoint(path, width: int, height: int):
+    from policies.checkpoint import CheckpointConfig, save_checkpoint
+    from policies.data import CameraSchema
+    from policies.planners import load_bundle
+
+    net = load_bundle(TINY_BUNDLE).vision
+    b = TINY_BUNDLE
+    return save_checkpoint(path, net, CheckpointConfig(
+        policy=net.config, schedule=b.schedule, action_normalization=b.action_normalization,
+        camera=CameraSchema(name="scene_camera", width=width, height=height)))
+
+
+def test_a_planner_run_renders_the_camera_the_vision_checkpoint_was_trained_on(tmp_path):
+    from policies.planners.process import with_trained_camera
+
+    ck = _tiny_vision_checkpoint(tmp_path / "vision", 96, 72)
+    # options the config leaves unset come from the checkpoint; the ones it sets are kept
+    unset = with_trained_camera(parse_config({}), ck).robot.driver_config("camera")
+    assert (unset.camera, unset.width, unset.height) == ("scene_camera", 96, 72)
+    set_ = with_trained_camera(parse_config({"robot": {"camera": {"options": {"width": 128, "height": 96}}}}), ck)
+    assert (set_.robot.driver_config("camera").width, set_.robot.driver_config("camera").height) == (128, 96)
+    assert with_trained_camera(parse_config({}), None) == parse_config({})
+    # a configured camera other than the trained one is refused before the planner process starts
+    run = PlannerRun(set_, "lag", 3.0, seed=1, vision_checkpoint=ck, planner_config=planner_config(),
+                     bundle_config=TINY_BUNDLE, controller_config=RELAXED)
+    with run, pytest.raises(ConfigurationError, match="trained on camera 'scene_camera' at 96x72 px.*128x96"):
+        run.start()
+    assert run.process is None and _shm_of_this_process() == []
