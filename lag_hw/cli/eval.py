@@ -52,8 +52,10 @@ def run(args: argparse.Namespace) -> int:
     if args.table and (args.task or args.policy):
         raise ConfigurationError("--table runs every task and policy; leave out --task and --policy")
     if not args.table:
-        if args.task is None or args.policy is None:
-            raise ConfigurationError("give --task and --policy (or --table)")
+        missing = [flag for flag, v in (("--task", args.task), ("--policy", args.policy)) if v is None]
+        if missing:
+            raise ConfigurationError(f"missing {' and '.join(missing)}: give --task and --policy (or --table); "
+                                     f"tasks: {', '.join(TASKS)}; policies: {', '.join(POLICIES)}")
         if args.task not in TASKS:
             raise ConfigurationError.unknown_name("task", args.task, TASKS)
         if args.policy not in POLICIES:

@@ -49,7 +49,8 @@ def read_schema(root: Path) -> DatasetSchema:
     """Validate the header of an existing dataset at ``root`` and return its schema."""
     if not root.exists():
         raise DatasetNotFoundError(f"dataset {str(root)!r} does not exist; "
-                                   f"record one with policies.data.DatasetWriter(path, schema)")
+                                   f"record one with 'lag-hw collect --task TASK --out DIR' "
+                                   f"(or from Python with policies.data.DatasetWriter(path, schema))")
     if not root.is_dir() or not (root / "zarr.json").is_file():
         raise NotADatasetError(f"{str(root)!r} is not a lag-hw dataset: expected a zarr v3 directory store "
                                f"(a directory with zarr.json) written by policies.data.DatasetWriter")

@@ -22,7 +22,8 @@ def test_help(capsys):
 @pytest.mark.parametrize("argv, words", [
     (["--task", "stack", "--policy", "lag"], ["unknown task 'stack'", "flip, polish_curve"]),
     (["--task", "flip", "--policy", "rdp"], ["unknown policy 'rdp'", "vision_only, joint, sync, lag, lag_no_rebase"]),
-    (["--task", "flip"], ["give --task and --policy"]),
+    (["--task", "flip"], ["missing --policy:", "policies: vision_only, joint"]),
+    (["--policy", "lag"], ["missing --task:", "tasks: flip, polish_curve"]),
     (["--table", "--task", "flip"], ["leave out --task"]),
     (["--task", "flip", "--policy", "lag", "--episodes", "21"], ["--episodes must be 1..20"]),
     # --quick ignores the shipped checkpoints, so this holds whether or not checkpoints/<task>/joint exists
