@@ -39,6 +39,8 @@ import numpy as np
 
 from lag_hw.config import SystemConfig
 from lag_hw.errors import ConfigurationError
+from policies.checkpoint import CONFIG as CHECKPOINT_CONFIG
+from policies.checkpoint import read_config
 from policies.planners.bundle import PolicyBundleConfig
 from policies.planners.config import PLANNER_NAMES, PlannerConfig
 from policies.planners.process_report import ModeChange, PlannerProcessError, PlannerRunSummary, exit_text
@@ -84,8 +86,9 @@ class PlannerRun:
         if not (seconds > 0 and math.isfinite(seconds)):
             raise ConfigurationError(f"seconds must be a finite number > 0, got {seconds}")
         for what, p in (("vision_checkpoint", vision_checkpoint), ("force_checkpoint", force_checkpoint)):
-            if p is not None and not Path(p).is_dir():
-                raise ConfigurationError(f"{what} {str(p)!r} is not a checkpoint directory")
+            if p is not None and not (Path(p) / CHECKPOINT_CONFIG).is_file():
+                raise ConfigurationError(f"{what} {str(p)!r} is not a checkpoint directory (no {CHECKPOINT_CONFIG}; "
+                                         f"a checkpoint is the policy/ directory that lag-hw train writes)")
         self.system_config, self.planner_name, self.seconds, self.seed = system_config, planner_name, float(seconds), seed
         self.ft_source, self.startup_timeout = ft_source, startup_timeout
         if video is not None:
@@ -432,10 +435,8 @@ class PlannerRun:
 def trained_camera(vision_checkpoint: Path):
     """The camera (:class:`policies.data.schema.CameraSchema`) a vision checkpoint's training frames came
     from, or None when it records none (or ``vision_checkpoint`` holds no checkpoint config)."""
-    from policies.checkpoint import CONFIG, read_config
-
     path = Path(vision_checkpoint)
-    return read_config(path).camera if (path / CONFIG).is_file() else None
+    return read_config(path).camera if (path / CHECKPOINT_CONFIG).is_file() else None
 
 
 def with_trained_camera(system_config: SystemConfig, vision_checkpoint: Path | None) -> SystemConfig:

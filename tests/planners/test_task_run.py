@@ -61,9 +61,13 @@ def test_default_run_is_lag_on_flip_with_the_shipped_checkpoints_and_reports_the
     assert all(math.isfinite(v) for v in box) and 0.0 < box[2] < 0.2
 
 
-def test_an_explicit_checkpoint_that_is_no_directory_is_refused_before_anything_starts():
+def test_an_explicit_checkpoint_that_is_no_directory_is_refused_before_anything_starts(tmp_path):
     r = lag_hw("run", "--task", "flip", "--placement", "3", "--duration", "1", "--vision-checkpoint", "/nonexistent")
     assert r.returncode == 2 and "'/nonexistent' is not a checkpoint directory" in r.stderr
+    # a directory without a checkpoint in it (e.g. the run directory instead of its policy/)
+    r = lag_hw("run", "--task", "flip", "--duration", "1", "--force-checkpoint", str(tmp_path))
+    assert r.returncode == 2 and f"'{tmp_path}' is not a checkpoint directory (no config.json" in r.stderr
+    assert "planner process" not in r.stderr  # refused before the planner process was spawned
 
 
 def test_success_ends_the_run_early_and_the_objects_are_where_the_placement_put_them():
