@@ -9,9 +9,10 @@ observes besides the arm state, written by the loop's process and read elsewhere
   planner thread that was late (GIL, inference) still gets the full 1 kHz stream;
   a slot overwritten while it was copied is counted as lost, never returned torn.
 - a *sim mirror* :class:`~controllers.ipc.SeqlockBlock`: the simulation's full
-  ``qpos`` and mocap poses with the loop time and sim time of that state, so another
-  process can pose its own copy of the scene (e.g. to render the camera) without
-  touching the loop's process.
+  ``qpos``, mocap poses and geom colours (a task may recolour geoms, e.g. Polish
+  Curve's erased cells) with the loop time and sim time of that state, so another
+  process can pose and colour its own copy of the scene (e.g. to render the camera)
+  without touching the loop's process.
 - :class:`SensorPublisher`: the loop-side writer, a loop bridge (``before_tick`` /
   ``after_tick``); :class:`BridgeChain` runs it beside :class:`~controllers.ipc.LoopBridge`.
 
@@ -125,7 +126,7 @@ class WrenchRing:
 @dataclass(frozen=True)
 class SimMirrorState:
     """One published simulation state: loop time t (s), sim time (s), qpos (nq,), mocap_pos (nmocap, 3),
-    mocap_quat (nmocap, 4, wxyz); ``version`` counts publications (1, 2, ...)."""
+    mocap_quat (nmocap, 4, wxyz), geom_rgba (ngeom, 4) in [0, 1]; ``version`` counts publications (1, 2, ...)."""
 
     version: int
     t: float
@@ -133,19 +134,22 @@ class SimMirrorState:
     qpos: Array
     mocap_pos: Array
     mocap_quat: Array
+    geom_rgba: Array
 
 
 @dataclass(frozen=True)
 class SensorLayout:
-    """What both sides must agree on: the sim's nq and nmocap (0, 0: no mirror) and the F/T ring capacity."""
+    """What both sides must agree on: the sim's nq, nmocap and ngeom (nq = 0: no mirror; ngeom = 0: colours
+    not mirrored) and the F/T ring capacity."""
 
     nq: int = 0
     nmocap: int = 0
     ft_capacity: int = 4096
+    ngeom: int = 0
 
     @property
     def mirror_size(self) -> int:
-        return 2 + self.nq + 7 * self.nmocap
+        return 2 + self.nq + 7 * self.nmocap + 4 * self.ngeom
 
 
 class SensorChannels:
@@ -170,10 +174,18 @@ class SensorChannels:
     def attach(cls, prefix: str, layout: SensorLayout) -> "SensorChannels":
         return cls(prefix, layout, create=False)
 
-    def publish_mirror(self, t: float, sim_time: float, qpos: Array, mocap_pos: Array, mocap_quat: Array) -> None:
+    def publish_mirror(self, t: float, sim_time: float, qpos: Array, mocap_pos: Array, mocap_quat: Array,
+                       geom_rgba: NDArray | None = None) -> None:
+        """``geom_rgba`` (ngeom, 4): required when ``layout.ngeom > 0``, else ignored."""
         if self.mirror is None:
             raise ConfigurationError("these sensor channels have no sim mirror (layout.nq == 0)")
-        self.mirror.write(np.concatenate(([t, sim_time], qpos, mocap_pos.ravel(), mocap_quat.ravel())))
+        parts = [[t, sim_time], qpos, mocap_pos.ravel(), mocap_quat.ravel()]
+        if self.layout.ngeom:
+            if geom_rgba is None:
+                raise ConfigurationError(f"this sim mirror carries geom colours (layout.ngeom={self.layout.ngeom}): "
+                                         f"pass geom_rgba")
+            parts.append(geom_rgba.ravel())
+        self.mirror.write(np.concatenate(parts))
 
     def read_mirror(self) -> SimMirrorState | None:
         """The newest published sim state, or None (none yet, no mirror, or no stable copy)."""
@@ -181,9 +193,10 @@ class SensorChannels:
         if got is None or got[0] == 0:
             return None
         v, r = got
-        nq, nm = self.layout.nq, self.layout.nmocap
+        nq, nm, ng = self.layout.nq, self.layout.nmocap, self.layout.ngeom
+        i = 2 + nq + 7 * nm
         return SimMirrorState(v, float(r[0]), float(r[1]), r[2:2 + nq], r[2 + nq:2 + nq + 3 * nm].reshape(nm, 3),
-                              r[2 + nq + 3 * nm:].reshape(nm, 4))
+                              r[2 + nq + 3 * nm:i].reshape(nm, 4), r[i:i + 4 * ng].reshape(ng, 4))
 
     def close(self) -> None:
         if self.mirror is not None:
@@ -195,6 +208,7 @@ class SimLike(Protocol):
     """The part of ``drivers.mujoco.sim.MujocoSimulation`` the publisher reads (no MuJoCo import here)."""
 
     lock: object
+    model: object
     data: object
 
 
@@ -256,7 +270,8 @@ class SensorPublisher:
             d = sim.data
             with sim.lock:
                 t_sim = float(d.time)
-                self.channels.publish_mirror(t_sim + self._offset, t_sim, d.qpos, d.mocap_pos, d.mocap_quat)
+                self.channels.publish_mirror(t_sim + self._offset, t_sim, d.qpos, d.mocap_pos, d.mocap_quat,
+                                             sim.model.geom_rgba if self.channels.layout.ngeom else None)
             self.mirror_writes += 1
 
     def _poll_ft(self, now: float) -> None:

@@ -185,7 +185,7 @@ class PlannerRun:
             model = RobotModel(Path(d.model_path), d.joint_names, d.tcp_frame, d.ft_frame)
             self.controller = ImpedanceController(model, d, controller_config_for(arm, self.controller_config), expects_ft=ft is not None)
             self.loop = ControlLoop(arm, self.controller, ft=ft)
-            layout = SensorLayout(int(sim.model.nq), int(sim.model.nmocap))
+            layout = SensorLayout(int(sim.model.nq), int(sim.model.nmocap), ngeom=int(sim.model.ngeom))
             self.control = ControlChannels.create(self.prefix, d.dof)
             self.sensors = SensorChannels.create(self.prefix, layout)
             self.publisher = SensorPublisher(self.sensors, ft, sim)
@@ -196,8 +196,8 @@ class PlannerRun:
                 self._states = StateRecorder(sim, fps=20.0)
                 self._states.__enter__()
             spec = process_main.PlannerProcessSpec(
-                prefix=self.prefix, nq=layout.nq, nmocap=layout.nmocap, ft_capacity=layout.ft_capacity,
-                arm=process_main.ArmDescriptionSpec.of(d), ft_frame=None if ft is None else ft.frame,
+                prefix=self.prefix, nq=layout.nq, nmocap=layout.nmocap, ngeom=layout.ngeom,
+                ft_capacity=layout.ft_capacity, arm=process_main.ArmDescriptionSpec.of(d), ft_frame=None if ft is None else ft.frame,
                 camera=self._camera_config(sim), planner=self.planner_config, bundle=self.bundle_config,
                 seconds=self.seconds)
             ctx = mp.get_context("spawn")

@@ -81,6 +81,7 @@ class PlannerProcessSpec(BaseModel):
     ft_capacity: int = Field(4096, ge=2)
     nq: int = Field(0, ge=0, description="qpos size of the mirrored simulation (0: no mirror)")
     nmocap: int = Field(0, ge=0)
+    ngeom: int = Field(0, ge=0, description="geoms whose colours are mirrored (0: none)")
     arm: ArmDescriptionSpec
     ft_frame: str | None = Field(None, description="frame of the F/T stream; None: no F/T sensor")
     camera: MujocoCameraConfig | None = Field(None, description="mirror camera (sim = the mirror's name); None: none")
@@ -93,7 +94,7 @@ class PlannerProcessSpec(BaseModel):
 
     @property
     def layout(self) -> SensorLayout:
-        return SensorLayout(self.nq, self.nmocap, self.ft_capacity)
+        return SensorLayout(self.nq, self.nmocap, self.ft_capacity, self.ngeom)
 
 
 def _send(conn: Connection, kind: str, **payload: object) -> None:

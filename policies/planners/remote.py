@@ -181,8 +181,8 @@ class MirrorCamera(RGBDCamera):
 
     ``config`` is the camera's ``MujocoCameraConfig``; its ``sim`` names the mirror
     simulation (not the loop's) and its ``model`` must be the loop simulation's MJCF.
-    Before each read the mirror's qpos / mocap poses are set from the newest published
-    state and its time to that state's loop time, so a frame shows the loop's scene and
+    Before each read the mirror's qpos / mocap poses (and geom colours, when the layout
+    carries them) are set from the newest published state and its time to that state's loop time, so a frame shows the loop's scene and
     is stamped on the loop clock; a new frame is rendered when that time advanced by
     1/fps (the inner camera's rule). Staleness (``read_latest``) is judged on the wall clock.
     """
@@ -207,11 +207,11 @@ class MirrorCamera(RGBDCamera):
     def _connect(self) -> None:
         self.inner.connect()
         m, lay = self.inner.sim.model, self.sensors.layout
-        if (m.nq, m.nmocap) != (lay.nq, lay.nmocap):
+        if (m.nq, m.nmocap) != (lay.nq, lay.nmocap) or lay.ngeom not in (0, m.ngeom):
             self.inner.close()
             raise ConfigurationError(f"mirror model {self.inner.sim.settings.model.name} has nq={m.nq}, "
-                                     f"nmocap={m.nmocap}; the loop's simulation publishes nq={lay.nq}, "
-                                     f"nmocap={lay.nmocap}: both must load the same MJCF")
+                                     f"nmocap={m.nmocap}, ngeom={m.ngeom}; the loop's simulation publishes "
+                                     f"nq={lay.nq}, nmocap={lay.nmocap}, ngeom={lay.ngeom}: both must load the same MJCF")
 
     def _close(self) -> None:
         self.inner.close()
@@ -228,6 +228,8 @@ class MirrorCamera(RGBDCamera):
             d.qpos[:] = s.qpos
             d.mocap_pos[:] = s.mocap_pos
             d.mocap_quat[:] = s.mocap_quat
+            if len(s.geom_rgba):
+                sim.model.geom_rgba[:] = s.geom_rgba
             d.time = s.t
         try:
             frame: RGBDFrame = self.inner.read_latest(math.inf)  # renders when a frame is due

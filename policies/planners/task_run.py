@@ -17,9 +17,9 @@ every control period (a step listener, in the loop thread), checks for success o
 every ``DONE_CHECK_PERIOD_S`` (which ends the run early) and reads the privileged metrics
 when the loop stopped.
 
-Known limit: the planner's camera renders a mirror that receives joint positions and mocap
-poses only, so colour changes the task makes in the loop's model (Polish Curve's erased
-cells) are not seen by the vision policy in this wall-clock run (they are in ``lag-hw eval``).
+The planner's camera renders a mirror of the loop's simulation that receives joint positions,
+mocap poses and geom colours (:mod:`controllers.ipc_sensors`), so the vision policy sees what the
+task changes in the loop's model (Polish Curve's erased cells), as in ``lag-hw eval``.
 """
 
 from __future__ import annotations

@@ -73,6 +73,46 @@ def test_sim_mirror_round_trip(sensors):
     s = reader.read_mirror()
     assert (s.version, s.t, s.sim_time) == (1, 12.5, 0.25)
     assert np.array_equal(s.qpos, np.arange(9.0)) and s.mocap_pos.shape == (1, 3) and s.mocap_quat[0, 0] == 1.0
+    assert s.geom_rgba.shape == (0, 4)  # this layout does not carry colours
+
+
+def test_the_mirror_camera_sees_the_geom_colours_the_loop_side_task_sets():
+    """Polish Curve recolours erased cells in the loop's model: the planner's camera must render them."""
+    from drivers.mujoco.camera import MujocoCamera
+    from drivers.mujoco.config import MujocoCameraConfig
+    from drivers.mujoco.tasks import make_task
+    from policies.planners.remote import MirrorCamera
+
+    scene = make_task("polish_curve").scene_xml
+    prefix = _prefix()
+    loop_cam = MujocoCamera(MujocoCameraConfig(sim=f"{prefix}_loop", model=scene, width=64, height=48))
+    loop_cam.connect()
+    sim = loop_cam.sim
+    m = sim.model
+    layout = SensorLayout(nq=m.nq, nmocap=m.nmocap, ngeom=m.ngeom)
+    owner, reader = SensorChannels.create(prefix, layout), SensorChannels.attach(prefix, layout)
+    mirror = MirrorCamera(MujocoCameraConfig(sim=f"{prefix}_mirror", model=scene, width=64, height=48), reader)
+    try:
+        mirror.connect()
+        publisher = SensorPublisher(owner, None, sim)
+        state = ArmState(t=sim.time, joints=JointState(np.zeros(7), np.zeros(7), np.zeros(7)), tcp=Pose.identity())
+
+        def frame_after_publishing(now: float):
+            publisher.after_tick(None, now, state, None)
+            return mirror.read_latest(np.inf)
+
+        before = frame_after_publishing(1.0).rgb.astype(float)
+        sim.model.geom_rgba[:] = [1.0, 0.0, 0.0, 1.0]  # every geom pure red in the loop's model only
+        after = frame_after_publishing(2.0).rgb.astype(float)
+        assert reader.read_mirror().geom_rgba.shape == (m.ngeom, 4)
+        red = lambda img: float((img[..., 0] - img[..., 1:].max(axis=-1)).mean())  # noqa: E731
+        assert red(after) > red(before) + 50.0
+        assert np.array_equal(mirror.inner.sim.model.geom_rgba, sim.model.geom_rgba)
+    finally:
+        mirror.close()
+        loop_cam.close()
+        reader.close()
+        owner.close()
 
 
 class _SimClockedFT:
