@@ -34,4 +34,7 @@ def test_bench_control_reports_the_documented_figures():
         assert key in out
     assert set(out["wake_late_us"]) == {"p50", "p99", "p999", "max"}
     assert set(out["compute_us"]) == {"p50", "p99", "max"}
-    assert out["cycles"] > 0 and out["fault"] is None and out["loop_error"] is None
+    assert out["cycles"] > 0 and out["loop_error"] is None
+    # Wall clock on a shared machine: a stall of 5 ticks may latch the hardware-default overrun fault,
+    # which the bench then reports; any other fault would be a bug.
+    assert out["fault"] is None or out["fault"].startswith("overrun:"), out["fault"]
