@@ -38,6 +38,7 @@ def format_table(aggregates: Sequence[Aggregate], rates: Mapping[str, float],
     missing: method -> task -> why it was not run. notes: lines printed under the table.
     """
     missing = dict(missing or {})
+    shown: set[int] = set()
     rows = ["| " + " | ".join(HEADER) + " |", "|" + "|".join(["---"] + [":---:"] * (len(HEADER) - 1)) + "|"]
     for name in methods:
         m = METHODS[name]
@@ -50,9 +51,11 @@ def format_table(aggregates: Sequence[Aggregate], rates: Mapping[str, float],
             agg = next((a for a in aggregates if a.method == name and a.task == COLUMN_TASK[col]
                         and abs(a.inference_hz - rate) < 1e-9), None)
             cells.append("n/a" if agg is None else f"{100.0 * agg.columns[col]:.1f}%")
+            if agg is not None:
+                shown.add(agg.episodes)
         rows.append("| " + " | ".join([m.label, _modular(m.modular), _hz(rate), *cells]) + " |")
     lines = list(rows)
-    episodes = sorted({a.episodes for a in aggregates if a.method in methods})
+    episodes = sorted(shown)  # of the cells in the table (not the frequency study's other rates)
     if episodes:
         lines += ["", "Episodes per cell: " + ", ".join(str(n) for n in episodes) + "."]
     for name in methods:

@@ -98,3 +98,10 @@ def test_safety_stops_count_latched_faults_per_row_and_task():
     assert rows["LAG-Fusion (ours)"] == "| LAG-Fusion (ours) | 25 Hz | 0 / 2 | 1 / 2 | contact_force |"
     assert rows["RISE (vision policy)"] == "| RISE (vision policy) | 2 Hz | 0 / 2 | 0 / 2 | -- |"
     assert rows["Synchronous Composition"] == "| Synchronous Composition | 5 Hz | 0 / 2 | n/a | -- |"
+
+
+def test_episodes_per_cell_counts_the_table_cells_not_the_frequency_study():
+    eps = [episode("flip", "lag", p, 25.0, push=True, flip=0.0, score=0.0) for p in (0, 1)]
+    eps.append(episode("flip", "lag", 0, 5.0, push=False, flip=0.0, score=0.0))  # a 1-episode frequency point
+    text = format_table(aggregate(eps), RATES)
+    assert "Episodes per cell: 2.\n" in text
