@@ -41,6 +41,7 @@ from lag_hw.config import SystemConfig
 from lag_hw.errors import ConfigurationError
 from policies.checkpoint import CONFIG as CHECKPOINT_CONFIG
 from policies.checkpoint import read_config
+from policies.data.schema import CameraSchema
 from policies.planners.bundle import PolicyBundleConfig
 from policies.planners.config import PLANNER_NAMES, PlannerConfig
 from policies.planners.process_report import ModeChange, PlannerProcessError, PlannerRunSummary, exit_text
@@ -197,9 +198,9 @@ class PlannerRun:
                 self._states.__enter__()
             spec = process_main.PlannerProcessSpec(
                 prefix=self.prefix, nq=layout.nq, nmocap=layout.nmocap, ngeom=layout.ngeom,
-                ft_capacity=layout.ft_capacity, arm=process_main.ArmDescriptionSpec.of(d), ft_frame=None if ft is None else ft.frame,
-                camera=self._camera_config(sim), planner=self.planner_config, bundle=self.bundle_config,
-                seconds=self.seconds)
+                ft_capacity=layout.ft_capacity, arm=process_main.ArmDescriptionSpec.of(d),
+                ft_frame=None if ft is None else ft.frame, camera=self._camera_config(sim),
+                planner=self.planner_config, bundle=self.bundle_config, seconds=self.seconds)
             ctx = mp.get_context("spawn")
             parent_conn, child_conn = ctx.Pipe(duplex=False)
             self._conn = parent_conn
@@ -432,7 +433,7 @@ class PlannerRun:
         self.close()
 
 
-def trained_camera(vision_checkpoint: Path):
+def trained_camera(vision_checkpoint: Path) -> CameraSchema | None:
     """The camera (:class:`policies.data.schema.CameraSchema`) a vision checkpoint's training frames came
     from, or None when it records none (or ``vision_checkpoint`` holds no checkpoint config)."""
     path = Path(vision_checkpoint)
@@ -470,10 +471,13 @@ def run_with_planner(system_config: SystemConfig, planner_name: str, seconds: fl
     simulated sensor) or 'can' (the same wrench through the ATI Net CAN emulator and
     driver on a virtual bus, in this process). The camera renders what the vision checkpoint
     was trained on, unless the config sets its options (:func:`with_trained_camera`).
-    ``video``: an .mp4 rendered after the run from states recorded at 20 Hz. Returns :meth:`PlannerRunSummary.as_dict` (JSON-ready);
-    raises ConfigurationError for bad names/configs and PlannerProcessError (``exit_code``,
-    ``summary``) when the planner process fails or dies.
+    ``video``: an .mp4 rendered after the run from states recorded at 20 Hz. Returns
+    :meth:`PlannerRunSummary.as_dict` (JSON-ready); raises ConfigurationError for bad
+    names/configs and PlannerProcessError (``exit_code``, ``summary``) when the planner
+    process fails or dies.
     """
+    if vision_checkpoint is None and bundle_config is not None:
+        vision_checkpoint = bundle_config.vision_checkpoint
     system_config = with_trained_camera(system_config, vision_checkpoint)
     with PlannerRun(system_config, planner_name, seconds, seed, vision_checkpoint, force_checkpoint, ft_source,
                     video, planner_config=planner_config, bundle_config=bundle_config,

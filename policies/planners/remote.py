@@ -182,9 +182,10 @@ class MirrorCamera(RGBDCamera):
     ``config`` is the camera's ``MujocoCameraConfig``; its ``sim`` names the mirror
     simulation (not the loop's) and its ``model`` must be the loop simulation's MJCF.
     Before each read the mirror's qpos / mocap poses (and geom colours, when the layout
-    carries them) are set from the newest published state and its time to that state's loop time, so a frame shows the loop's scene and
-    is stamped on the loop clock; a new frame is rendered when that time advanced by
-    1/fps (the inner camera's rule). Staleness (``read_latest``) is judged on the wall clock.
+    carries them) are set from the newest published state and its time to that state's
+    loop time, so a frame shows the loop's scene and is stamped on the loop clock; a new
+    frame is rendered when that time advanced by 1/fps (the inner camera's rule).
+    Staleness (``read_latest``) is judged on the wall clock.
     """
 
     default_timeout = 2.0
@@ -211,7 +212,8 @@ class MirrorCamera(RGBDCamera):
             self.inner.close()
             raise ConfigurationError(f"mirror model {self.inner.sim.settings.model.name} has nq={m.nq}, "
                                      f"nmocap={m.nmocap}, ngeom={m.ngeom}; the loop's simulation publishes "
-                                     f"nq={lay.nq}, nmocap={lay.nmocap}, ngeom={lay.ngeom}: both must load the same MJCF")
+                                     f"nq={lay.nq}, nmocap={lay.nmocap}, ngeom={lay.ngeom}: "
+                                     f"both must load the same MJCF")
 
     def _close(self) -> None:
         self.inner.close()
