@@ -332,9 +332,8 @@ class ImpedanceController:
             # Silent = no new waypoint arrived and the queued trajectory has run out. The watchdog
             # arms with the first accepted target: before it, the planner has not started yet.
             silent = now - self.buffer.last_activity
-            if self.buffer.stats.accepted == 0:
-                mode = Mode.HOLD if silent > cfg.watchdog_hold_after or not self._ft_fresh else Mode.TRACK
-            elif silent > cfg.watchdog_stop_after:
+            armed = self.buffer.stats.accepted > 0
+            if armed and silent > cfg.watchdog_stop_after:
                 if self._mode is not Mode.STOP:
                     self.stats.watchdog_stops += 1
                     self._begin_hold(terms)

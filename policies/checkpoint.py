@@ -67,6 +67,14 @@ def save_checkpoint(path: str | Path, model: ForcePolicy | VisionPolicy, config:
     return d
 
 
+def recorded_camera(path: str | Path | None) -> CameraSchema | None:
+    """The camera (name, image size) a vision checkpoint at ``path`` was trained on, or None when it records
+    none or ``path`` holds no checkpoint config (left to the loader, which names the problem)."""
+    if path is None or not (Path(path) / CONFIG).is_file():
+        return None
+    return read_config(path).camera
+
+
 def read_config(path: str | Path) -> CheckpointConfig:
     """Parse and validate ``path/config.json``."""
     f = Path(path) / CONFIG

@@ -40,12 +40,11 @@ class SceneOptions(BaseModel):
         """The defaults, with the camera (name, pixels) the vision checkpoint at ``path`` was trained on
         when it records one. A path without a checkpoint is left to the policy loader, which names the
         problem when the episode starts (and refuses a camera other than the recorded one)."""
-        from policies.checkpoint import CONFIG, read_config
+        from policies.checkpoint import recorded_camera
 
-        if path is not None and (Path(path) / CONFIG).is_file():
-            cam = read_config(path).camera
-            if cam is not None:
-                options = {"camera": cam.name, "width": cam.width, "height": cam.height, **options}
+        cam = recorded_camera(path)
+        if cam is not None:
+            options = {"camera": cam.name, "width": cam.width, "height": cam.height, **options}
         return cls(**options)
 
 

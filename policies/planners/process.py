@@ -40,8 +40,7 @@ import numpy as np
 from lag_hw.config import SystemConfig
 from lag_hw.errors import ConfigurationError
 from policies.checkpoint import CONFIG as CHECKPOINT_CONFIG
-from policies.checkpoint import read_config
-from policies.data.schema import CameraSchema
+from policies.checkpoint import recorded_camera
 from policies.planners.bundle import PolicyBundleConfig
 from policies.planners.config import PLANNER_NAMES, PlannerConfig
 from policies.planners.process_report import ModeChange, PlannerProcessError, PlannerRunSummary, exit_text
@@ -163,7 +162,7 @@ class PlannerRun:
         if vision is not None:
             from policies.planners.bundle import check_trained_camera
 
-            check_trained_camera(trained_camera(vision), cfg.camera, cfg.width, cfg.height,
+            check_trained_camera(recorded_camera(vision), cfg.camera, cfg.width, cfg.height,
                                  "set robot.camera.options camera / width / height to those (or leave them unset "
                                  "in the config: a planner run then uses the checkpoint's)")
         return cfg.model_copy(update={"sim": f"{self.prefix}_mirror", "model": sim.settings.model,
@@ -433,20 +432,13 @@ class PlannerRun:
         self.close()
 
 
-def trained_camera(vision_checkpoint: Path) -> CameraSchema | None:
-    """The camera (:class:`policies.data.schema.CameraSchema`) a vision checkpoint's training frames came
-    from, or None when it records none (or ``vision_checkpoint`` holds no checkpoint config)."""
-    path = Path(vision_checkpoint)
-    return read_config(path).camera if (path / CHECKPOINT_CONFIG).is_file() else None
-
-
 def with_trained_camera(system_config: SystemConfig, vision_checkpoint: Path | None) -> SystemConfig:
     """``system_config`` with the MuJoCo camera options the config leaves unset (``camera``, ``width``,
     ``height``) taken from the camera the vision checkpoint was trained on; options the config sets are
     kept (:class:`PlannerRun` refuses them if they differ)."""
     robot = system_config.robot
     spec = robot.camera
-    trained = trained_camera(vision_checkpoint) if vision_checkpoint is not None else None
+    trained = recorded_camera(vision_checkpoint)
     if spec is None or spec.driver != "mujoco" or trained is None:
         return system_config
     recorded = {"camera": trained.name, "width": trained.width, "height": trained.height}
